@@ -1,0 +1,391 @@
+"""Lumped pantograph: analytic references first, then integrator properties, then input errors."""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from pantograph_fmu import (
+    LumpedPantograph,
+    PantographParameterError,
+    list_presets,
+    load_params,
+    load_preset,
+    system_matrices,
+)
+
+# Tolerances, each with its reason.
+# Eigenvalues of a 2x2 problem by two routes (closed form, LAPACK): round-off only.
+EIGEN_RTOL = 1e-10
+# Trapezoidal rule lengthens a period by (omega h)^2 / 12: < 1e-5 at h = 1e-4 s, omega < 100 rad/s;
+# zero crossings located by linear interpolation add ~1e-6.
+PERIOD_RTOL = 1e-4
+# Average acceleration conserves a linear undamped system's energy exactly: only round-off drifts.
+ENERGY_RTOL = 1e-9
+# Static solves of 2x2 / 3x3 systems: round-off.
+STATIC_RTOL = 1e-12
+# dsa380's roof spring (0.1 N/m) takes k_roof / (k_up + k_roof) ~ 2e-5 of the uplift off the wire.
+SOFT_ROOF_RTOL = 1e-4
+# After the transient dies out the contact force settles to the statics (decay < e^-9 here).
+SETTLED_RTOL = 1e-6
+
+WIRE_HEIGHT_M = 5.3
+KM_H = 1.0 / 3.6
+REFERENCE_DIR = Path(__file__).resolve().parents[2] / "shared" / "reference"
+
+
+def undamped(name: str):
+    params = load_preset(name)
+    return params.replace(damping_Ns_per_m=(0.0,) * params.n_masses)
+
+
+def contact_matrices(params):
+    mass, damping, stiffness = system_matrices(params)
+    stiffness = stiffness.copy()
+    stiffness[0, 0] += params.contact_stiffness_N_per_m     # seed Eq. (11), in contact
+    return mass, damping, stiffness
+
+
+def series(*springs: float) -> float:
+    return 0.0 if min(springs) == 0.0 else 1.0 / sum(1.0 / k for k in springs)
+
+
+def expected_static_force(params, speed_m_per_s: float) -> float:
+    """Contact force by hand: a load on mass j splits between the springs above and below it."""
+    loads = np.zeros(params.n_masses)
+    loads[-1] += params.static_force_N
+    if params.aero_mass_index is not None:
+        loads[params.aero_mass_index] += params.aerodynamic_force(speed_m_per_s)
+    k = params.stiffness_N_per_m
+    total = 0.0
+    for j, load in enumerate(loads):
+        up = series(params.contact_stiffness_N_per_m, *k[:j])
+        down = series(*k[j:])
+        total += load * up / (up + down)
+    return total
+
+
+def zero_crossing_period(t: np.ndarray, q: np.ndarray) -> float:
+    s = np.flatnonzero(np.sign(q[:-1]) * np.sign(q[1:]) < 0)
+    crossings = t[s] - q[s] * (t[s + 1] - t[s]) / (q[s + 1] - q[s])
+    return 2.0 * float(np.mean(np.diff(crossings)))
+
+
+# -- (a) frequencies ---------------------------------------------------------------------------
+
+def test_eigenfrequencies_match_two_mass_closed_form():
+    p = undamped("en50318-2002")
+    (m1, m2), (k1, k2), ks = p.masses_kg, p.stiffness_N_per_m, p.contact_stiffness_N_per_m
+    # det(K - w^2 M) = 0 for the chain wire-ks-m1-k1-m2-k2-roof
+    a, b, c = m1 * m2, -(m1 * (k1 + k2) + m2 * (k1 + ks)), (k1 + ks) * (k1 + k2) - k1**2
+    closed = np.sort(np.roots([a, b, c]).real)
+    mass, _, stiffness = contact_matrices(p)
+    omega2 = scipy.linalg.eigh(stiffness, mass, eigvals_only=True)
+    np.testing.assert_allclose(omega2, closed, rtol=EIGEN_RTOL)
+
+
+@pytest.mark.parametrize("mode", [0, 1])
+def test_free_oscillation_period_matches_eigenfrequency(mode):
+    p = undamped("en50318-2002")
+    mass, _, stiffness = contact_matrices(p)
+    omega2, shapes = scipy.linalg.eigh(stiffness, mass)
+    omega = math.sqrt(omega2[mode])
+    model = LumpedPantograph(p, max_substep=1e-4)
+    model.initialize(WIRE_HEIGHT_M)
+    # Raise the wire by 0.2 mm (the head stays in contact) and hold it: free vibration about the
+    # new equilibrium u*; the modal coordinate phi^T M (u - u*) oscillates at exactly omega.
+    lift = 2e-4
+    forces = np.zeros(p.n_masses)
+    forces[-1] = p.static_force_N
+    forces[0] += p.contact_stiffness_N_per_m * lift
+    u_eq = np.linalg.solve(stiffness, forces)
+    t, q = [], []
+    for _ in range(int(round(4.0 * 2 * math.pi / omega / 1e-4)) + 1):   # four periods
+        model.step(1e-4, WIRE_HEIGHT_M + lift, 0.0, 0.0)
+        assert model.contact_force > 0.0
+        t.append(model.time)
+        q.append(shapes[:, mode] @ mass @ (model.displacements - u_eq))
+    period = zero_crossing_period(np.array(t), np.array(q))
+    assert period == pytest.approx(2 * math.pi / omega, rel=PERIOD_RTOL)
+
+
+# -- (b) energy --------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", ["en50318-2002", "dsa380"])
+def test_undamped_energy_conserved_over_many_periods(name):
+    p = undamped(name)
+    mass, _, stiffness = contact_matrices(p)
+    model = LumpedPantograph(p, max_substep=1e-4)
+    model.initialize(WIRE_HEIGHT_M)
+    lift = 2e-4
+    forces = np.zeros(p.n_masses)
+    forces[-1] = p.static_force_N
+    if p.aero_mass_index is not None:
+        forces[p.aero_mass_index] += p.aerodynamic_force(0.0)
+    forces[0] += p.contact_stiffness_N_per_m * lift
+    u_eq = np.linalg.solve(stiffness, forces)
+
+    def energy() -> float:
+        v, du = model.velocities, model.displacements - u_eq
+        return 0.5 * v @ mass @ v + 0.5 * du @ stiffness @ du
+
+    model.step(1e-3, WIRE_HEIGHT_M + lift, 0.0, 0.0)   # the jump itself is not autonomous
+    start = energy()
+    slowest_period = 2 * math.pi / math.sqrt(scipy.linalg.eigh(stiffness, mass)[0][0])
+    energies = []
+    for _ in range(int(20 * slowest_period / 1e-3)):   # >= 20 slowest periods, many more fast
+        model.step(1e-3, WIRE_HEIGHT_M + lift, 0.0, 0.0)
+        energies.append(energy())
+    assert start > 0.0
+    np.testing.assert_allclose(energies, start, rtol=ENERGY_RTOL)
+
+
+# -- (c) statics -------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", ["en50318-2002", "dsa380", "benchmark-3mass"])
+@pytest.mark.parametrize("speed_km_h", [0.0, 300.0])
+def test_initial_contact_force_is_the_exact_static_value(name, speed_km_h):
+    p = load_preset(name)
+    model = LumpedPantograph(p)
+    model.initialize(WIRE_HEIGHT_M, speed=speed_km_h * KM_H)
+    expected = expected_static_force(p, speed_km_h * KM_H)
+    assert model.contact_force == pytest.approx(expected, rel=STATIC_RTOL)
+    # The penalty spring holds the head above the wire by f_c / k_s.
+    assert model.head_height - WIRE_HEIGHT_M == pytest.approx(
+        expected / p.contact_stiffness_N_per_m, rel=STATIC_RTOL)
+    assert model.head_velocity == 0.0
+
+
+@pytest.mark.parametrize("speed_km_h", [0.0, 300.0])
+def test_soft_roof_spring_gives_static_plus_aerodynamic_force(speed_km_h):
+    p = load_preset("dsa380")
+    model = LumpedPantograph(p)
+    model.initialize(WIRE_HEIGHT_M, speed=speed_km_h * KM_H)
+    uplift = p.static_force_N + p.aerodynamic_force(speed_km_h * KM_H)
+    assert model.contact_force == pytest.approx(uplift, rel=SOFT_ROOF_RTOL)
+
+
+def test_contact_force_settles_to_statics_after_speed_change():
+    # The well-damped benchmark set (head mode decays at ~3 /s) with the dsa380 aerodynamic law
+    # on its upper frame.
+    p = load_preset("benchmark-3mass").replace(aero_coefficients=(0.00095, 0.0017, -0.2),
+                                               aero_mass_index=1)
+    model = LumpedPantograph(p)
+    model.initialize(WIRE_HEIGHT_M, speed=0.0)
+    speed = 300.0 * KM_H
+    for _ in range(3000):
+        model.step(2e-3, WIRE_HEIGHT_M, 0.0, speed)
+    assert model.contact_force == pytest.approx(expected_static_force(p, speed), rel=SETTLED_RTOL)
+
+
+# -- (d) loss of contact -----------------------------------------------------------------------
+
+def test_wire_running_away_leaves_head_behind_then_recontact():
+    p = load_preset("benchmark-3mass")
+    model = LumpedPantograph(p)
+    model.initialize(WIRE_HEIGHT_M)
+    dt, rise_speed, rise_time = 1e-3, 1.0, 0.03     # wire up 30 mm at 1 m/s, then held
+    wire = lambda t: WIRE_HEIGHT_M + rise_speed * min(t, rise_time)   # noqa: E731
+    forces, gaps = [], []
+    for n in range(4000):                           # 4 s: impacts, then decay at >= 4 /s
+        t0, t1 = n * dt, (n + 1) * dt
+        model.step(dt, wire(t0), 0.0, 0.0, wire_height_end=wire(t1))
+        forces.append(model.contact_force)
+        gaps.append(model.head_height - wire(t1))
+    forces, gaps = np.array(forces), np.array(gaps)
+    separated = gaps < 0.0
+    assert separated[:40].any(), "the head should fall behind the rising wire"
+    assert np.all(forces[separated] == 0.0), "no force without contact (seed Eq. (11))"
+    np.testing.assert_allclose(forces[~separated], p.contact_stiffness_N_per_m * gaps[~separated],
+                               rtol=1e-9)
+    first_loss = int(np.argmax(separated))
+    assert (forces[first_loss:] > 0.0).any(), "the head should catch up and touch again"
+    # Settled on the raised wire: the statics with the wire 30 mm above the reference.
+    mass, _, stiffness = contact_matrices(p)
+    loads = np.array([p.contact_stiffness_N_per_m * 0.03, 0.0, p.static_force_N])
+    u = np.linalg.solve(stiffness, loads)
+    expected = p.contact_stiffness_N_per_m * (u[0] - 0.03)
+    assert forces[-1] == pytest.approx(expected, rel=SETTLED_RTOL)
+
+
+# -- (e) state ---------------------------------------------------------------------------------
+
+def drive(model, n_steps: int, start: int) -> list[tuple]:
+    out = []
+    for n in range(start, start + n_steps):
+        w0 = WIRE_HEIGHT_M + 0.01 * math.sin(2 * math.pi * 2.0 * n * 1e-3)
+        w1 = WIRE_HEIGHT_M + 0.01 * math.sin(2 * math.pi * 2.0 * (n + 1) * 1e-3)
+        model.step(1e-3, w0, 0.0, 80.0, wire_height_end=w1)
+        out.append((model.time, model.contact_force, model.head_height, model.head_velocity,
+                    *model.displacements, *model.velocities))
+    return out
+
+
+def test_state_rollback_is_bit_identical():
+    model = LumpedPantograph(load_preset("dsa380"))
+    model.initialize(WIRE_HEIGHT_M, speed=80.0)
+    drive(model, 100, 0)
+    state = model.get_state()
+    first = drive(model, 200, 100)
+    model.set_state(state)
+    second = drive(model, 200, 100)
+    model.set_state(state)                      # the same snapshot serves twice
+    third = drive(model, 200, 100)
+    assert first == second == third             # exact equality, no tolerance
+
+
+def test_state_is_an_independent_copy():
+    model = LumpedPantograph(load_preset("dsa380"))
+    model.initialize(WIRE_HEIGHT_M)
+    state = model.get_state()
+    before = state.displacements.copy()
+    drive(model, 10, 0)
+    np.testing.assert_array_equal(state.displacements, before)
+    with pytest.raises(ValueError):
+        state.displacements[0] = 1.0            # read-only snapshot
+    wrong = LumpedPantograph(load_preset("en50318-2002"))
+    with pytest.raises(ValueError, match="displacements"):
+        wrong.set_state(state)
+
+
+# -- (f) ramped inputs -------------------------------------------------------------------------
+
+def test_ramped_input_converges_to_substep_reference_at_second_order():
+    p = load_preset("benchmark-3mass")
+    substep, amplitude, freq, duration = 1e-4, 0.005, 3.0, 0.48
+
+    def wire(t):
+        return WIRE_HEIGHT_M + amplitude * math.sin(2 * math.pi * freq * t)
+
+    def run(macro: int, ramp: bool) -> np.ndarray:
+        """Contact force every 3.2 ms with macro steps of `macro` sub-steps."""
+        model = LumpedPantograph(p, max_substep=substep)
+        model.initialize(WIRE_HEIGHT_M)
+        out, n_steps, every = [], int(round(duration / (macro * substep))), 32 // macro
+        for n in range(n_steps):
+            t0, t1 = n * macro * substep, (n + 1) * macro * substep
+            model.step(macro * substep, wire(t0), 0.0, 0.0,
+                       wire_height_end=wire(t1) if ramp else None)
+            assert model.contact_force > 0.0
+            if (n + 1) % every == 0:
+                out.append(model.contact_force)
+        return np.array(out)
+
+    reference = run(1, ramp=True)               # inputs exact at every sub-step
+    macros = [32, 16, 8, 4]
+    ramp_err = [np.sqrt(np.mean((run(m, True) - reference) ** 2)) for m in macros]
+    held_err = [np.sqrt(np.mean((run(m, False) - reference) ** 2)) for m in macros]
+    assert all(h > 10 * r for h, r in zip(held_err, ramp_err)), (held_err, ramp_err)
+    slope = lambda e: np.polyfit(np.log(macros), np.log(e), 1)[0]   # noqa: E731
+    # Linear interpolation of a smooth input is second order, holding it first order.
+    assert 1.8 < slope(ramp_err) < 2.2, ramp_err
+    assert 0.8 < slope(held_err) < 1.2, held_err
+
+
+# -- (g) user errors ---------------------------------------------------------------------------
+
+BASE = dict(masses_kg=(7.2, 15.0), stiffness_N_per_m=(4200.0, 50.0), damping_Ns_per_m=(10.0, 90.0),
+            static_force_N=120.0, contact_stiffness_N_per_m=5e4)
+
+
+@pytest.mark.parametrize("change, key", [
+    (dict(masses_kg=(7.2, -1.0)), "masses_kg[1]"),
+    (dict(masses_kg=(7.2, 0.0)), "masses_kg[1]"),
+    (dict(masses_kg=(1.0, 2.0, 3.0, 4.0)), "masses_kg"),
+    (dict(masses_kg=("7.2", 15.0)), "masses_kg[0]"),
+    (dict(stiffness_N_per_m=(4200.0,)), "stiffness_N_per_m"),
+    (dict(damping_Ns_per_m=(-1.0, 90.0)), "damping_Ns_per_m[0]"),
+    (dict(static_force_N=float("nan")), "static_force_N"),
+    (dict(static_force_N=-5.0), "static_force_N"),
+    (dict(contact_stiffness_N_per_m=0.0), "contact_stiffness_N_per_m"),
+    (dict(aero_coefficients=(1.0, 0.0)), "aero_coefficients"),
+    (dict(aero_coefficients=(0.001, 0.0, 0.0)), "aero_mass_index"),
+    (dict(aero_coefficients=(0.001, 0.0, 0.0), aero_mass_index=2), "aero_mass_index"),
+    (dict(source=""), "source"),
+])
+def test_bad_parameters_name_the_parameter(change, key):
+    with pytest.raises(PantographParameterError) as info:
+        load_params({**BASE, **change})
+    assert info.value.key == key
+    assert str(info.value).startswith(key + ":")
+    with pytest.raises(PantographParameterError, match=re.escape(key)):
+        load_preset("en50318-2002").replace(**change)
+
+
+def test_replace_rejects_unknown_parameter():
+    with pytest.raises(PantographParameterError, match="stiffnes_N_per_m"):
+        load_preset("dsa380").replace(stiffnes_N_per_m=(1.0, 2.0, 3.0))
+
+
+def test_toml_file_errors_name_file_and_key(tmp_path):
+    good = tmp_path / "pan.toml"
+    good.write_text('preset = "dsa380"\nstatic_force_N = 90.0\n')
+    params = load_params(good)
+    assert params.static_force_N == 90.0 and "overridden: static_force_N" in params.source
+    unknown = tmp_path / "unknown.toml"
+    unknown.write_text('preset = "dsa380"\nstatic_force = 90.0\n')
+    with pytest.raises(PantographParameterError, match=r"unknown\.toml: static_force:") as info:
+        load_params(unknown)
+    assert info.value.path == str(unknown) and info.value.key == "static_force"
+    broken = tmp_path / "broken.toml"
+    broken.write_text("masses_kg = [7.2, \n")
+    with pytest.raises(PantographParameterError, match=r"broken\.toml: not valid TOML"):
+        load_params(broken)
+    missing = tmp_path / "missing.toml"
+    missing.write_text("masses_kg = [7.2, 15.0]\n")
+    with pytest.raises(PantographParameterError, match=r"missing\.toml: stiffness_N_per_m: missing"):
+        load_params(missing)
+    with pytest.raises(PantographParameterError, match="cannot read"):
+        load_params(tmp_path / "absent.toml")
+
+
+def test_wbl85_is_documented_but_not_invented():
+    assert "wbl85" not in list_presets()
+    assert "wbl85" in list_presets(include_unavailable=True)
+    with pytest.raises(PantographParameterError) as info:
+        load_preset("wbl85")
+    message = str(info.value)
+    for words in ("not available", "three-mass", "dsa380"):
+        assert words in message
+    with pytest.raises(PantographParameterError, match="unknown pantograph preset"):
+        load_preset("nonesuch")
+
+
+def test_model_input_errors():
+    model = LumpedPantograph(load_preset("dsa380"))
+    with pytest.raises(RuntimeError, match="initialize"):
+        model.step(1e-3, WIRE_HEIGHT_M, 0.0, 0.0)
+    model.initialize(WIRE_HEIGHT_M)
+    with pytest.raises(ValueError, match="dt"):
+        model.step(0.0, WIRE_HEIGHT_M, 0.0, 0.0)
+    with pytest.raises(ValueError, match="wire_height"):
+        model.step(1e-3, float("nan"), 0.0, 0.0)
+    with pytest.raises(ValueError, match="max_substep"):
+        LumpedPantograph(load_preset("dsa380"), max_substep=-1.0)
+
+
+# -- pinned: presets against the reference data ------------------------------------------------
+
+@pytest.mark.skipif(not REFERENCE_DIR.is_dir(), reason="shared/reference not present")
+def test_presets_match_reference_data():
+    with open(REFERENCE_DIR / "pantographs.toml", "rb") as f:
+        reference = tomllib.load(f)
+    with open(REFERENCE_DIR / "en50318_2002.toml", "rb") as f:
+        en50318 = tomllib.load(f)
+    for preset, table in [("dsa380", "dsa380"), ("en50318-2002", "en50318_2002"),
+                          ("benchmark-3mass", "benchmark_3mass")]:
+        p = load_preset(preset)
+        for key in ("masses_kg", "stiffness_N_per_m", "damping_Ns_per_m"):
+            assert list(getattr(p, key)) == reference[table][key], (preset, key)
+        if "static_force_N" in reference[table]:
+            assert p.static_force_N == reference[table]["static_force_N"]
+    p = load_preset("en50318-2002")
+    assert p.static_force_N == en50318["open_values"]["uplift_force_N"]
+    assert p.contact_stiffness_N_per_m == en50318["open_values"]["contact_stiffness_N_per_m"]
+    assert load_preset("dsa380").aero_coefficients == (0.00095, 0.0017, -0.2)
