@@ -110,7 +110,8 @@ class PantographParams:
         for name in ("stiffness_N_per_m", "damping_Ns_per_m"):
             values = _real_tuple(name, getattr(self, name))
             if len(values) != len(masses):
-                raise _fail(name, f"{len(masses)} values, one per mass like masses_kg", list(values))
+                raise _fail(name, f"{len(masses)} values, one per mass as in masses_kg",
+                            list(values))
             for i, v in enumerate(values):
                 if v < 0.0:
                     raise _fail(f"{name}[{i}]", "a value >= 0", v)

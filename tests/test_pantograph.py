@@ -191,7 +191,10 @@ def test_wire_running_away_leaves_head_behind_then_recontact():
     model = LumpedPantograph(p)
     model.initialize(WIRE_HEIGHT_M)
     dt, rise_speed, rise_time = 1e-3, 1.0, 0.03     # wire up 30 mm at 1 m/s, then held
-    wire = lambda t: WIRE_HEIGHT_M + rise_speed * min(t, rise_time)   # noqa: E731
+
+    def wire(t):
+        return WIRE_HEIGHT_M + rise_speed * min(t, rise_time)
+
     forces, gaps = [], []
     for n in range(4000):                           # 4 s: impacts, then decay at >= 4 /s
         t0, t1 = n * dt, (n + 1) * dt
@@ -282,7 +285,10 @@ def test_ramped_input_converges_to_substep_reference_at_second_order():
     ramp_err = [np.sqrt(np.mean((run(m, True) - reference) ** 2)) for m in macros]
     held_err = [np.sqrt(np.mean((run(m, False) - reference) ** 2)) for m in macros]
     assert all(h > 10 * r for h, r in zip(held_err, ramp_err)), (held_err, ramp_err)
-    slope = lambda e: np.polyfit(np.log(macros), np.log(e), 1)[0]   # noqa: E731
+
+    def slope(errors):
+        return np.polyfit(np.log(macros), np.log(errors), 1)[0]
+
     # Linear interpolation of a smooth input is second order, holding it first order.
     assert 1.8 < slope(ramp_err) < 2.2, ramp_err
     assert 0.8 < slope(held_err) < 1.2, held_err
@@ -339,7 +345,8 @@ def test_toml_file_errors_name_file_and_key(tmp_path):
         load_params(broken)
     missing = tmp_path / "missing.toml"
     missing.write_text("masses_kg = [7.2, 15.0]\n")
-    with pytest.raises(PantographParameterError, match=r"missing\.toml: stiffness_N_per_m: missing"):
+    with pytest.raises(PantographParameterError,
+                       match=r"missing\.toml: stiffness_N_per_m: missing"):
         load_params(missing)
     with pytest.raises(PantographParameterError, match="cannot read"):
         load_params(tmp_path / "absent.toml")

@@ -1,0 +1,35 @@
+"""Test tolerances in one place, each with the reason it is what it is."""
+
+# Finite-difference checks of analytic derivatives (central differences, step ~1e-7 relative):
+# truncation ~h^2 and round-off ~eps/h give ~1e-8 relative; 1e-6 leaves margin.
+FD_DERIVATIVE_REL = 1e-6
+
+# Cubic Hermite beams reproduce Euler-Bernoulli's nodal deflection under nodal point loads
+# exactly; what is left is the geometric nonlinearity of a 1e-5 L deflection and round-off.
+BEAM_THEORY_REL = 1e-4
+
+# Tensioned beam: cubic elements do not represent the exponential boundary layer exactly;
+# with 64 elements on 2 m (h = 3 cm vs sqrt(EI/T) = 10 cm) the error is well below 0.5 %.
+TENSIONED_BEAM_REL = 5e-3
+
+# Elastic catenary (Irvine): the element is a discretisation of the same continuum; 1e-5
+# relative is far above round-off and far below any physical effect.
+ELASTIC_CATENARY_REL = 1e-5
+
+# The parabola w L^2 / (8 H) neglects the catenary's cosh terms ((wL/2H)^2 / 12 ~ 5e-5 here) and
+# the 0.14 % stretch of the weight per unit length; 0.5 % covers both with margin.
+PARABOLIC_SAG_REL = 5e-3
+
+# The issue's acceptance: heights at the droppers within 0.1 mm, tensions within 0.1 %.
+HEIGHT_ABS_M = 1e-4
+TENSION_REL = 1e-3
+
+# Re-solving statics from the found lengths must return the same geometry; Newton converges to
+# round-off, so 1 um is generous and still meaningless physically.
+RESOLVE_ABS_M = 1e-6
+
+# 2D and 3D (with stagger) differ only by the stagger's 1e-4 relative change in wire length.
+DIM_AGREEMENT_M = 1e-4
+
+# The benchmark-type line's nominal dropper lengths come from another code (issue 2: within 1 cm).
+BENCHMARK_DROPPER_ABS_M = 1e-2
