@@ -237,6 +237,7 @@ def _read_with_bases(path: Path, seen: tuple[str, ...]) -> dict:
     if key in seen:
         raise LineDefinitionError(str(path), [f"line.extends: {base!r} extends itself"])
     merged = _read_with_bases(base_path, seen + (key,))
+    merged.setdefault("line", {})["name"] = line.get("name", path.stem)
     for section, value in data.items():
         if isinstance(value, dict) and isinstance(merged.get(section), dict):
             merged[section] = {**merged[section], **value}
