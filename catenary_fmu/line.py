@@ -24,6 +24,7 @@ File layout (all lengths in metres, masses in kg, forces in N; see `presets/*.to
     [stagger]         contact_wire_m                       (alternating +/- at successive supports)
     [presag]          per_mille + shape ("supports" | "end_droppers") | heights_at_droppers_mm
     [anchoring]       left / right = { horizontal = "fixed"|"tensioned", vertical = "fixed"|"support" }
+    [damping]         rayleigh_alpha_per_s, rayleigh_beta_s (C = alpha M + beta K)
     [sources]         "section.key" = "status: where the value comes from"
 """
 
@@ -100,6 +101,14 @@ class PresagSpec:
 
 
 @dataclass(frozen=True)
+class DampingSpec:
+    """Rayleigh damping C = alpha M + beta K (seed Eq. 10)."""
+
+    alpha_per_s: float = 0.0
+    beta_s: float = 0.0
+
+
+@dataclass(frozen=True)
 class AnchorSpec:
     horizontal: str = "fixed"  # "fixed" | "tensioned" (balance weight: constant pull)
     vertical: str = "fixed"  # "fixed" | "support" (steady arm and messenger support springs)
@@ -120,6 +129,7 @@ class LineDefinition:
     presag: PresagSpec
     anchor_left: AnchorSpec
     anchor_right: AnchorSpec
+    damping: DampingSpec = DampingSpec()
     description: str = ""
     sources: Mapping[str, str] = field(default_factory=dict)
     origin: str = "<memory>"
@@ -259,6 +269,7 @@ _KNOWN = {
     "stagger": {"contact_wire_m"},
     "presag": {"per_mille", "shape", "heights_at_droppers_mm"},
     "anchoring": {"left", "right"},
+    "damping": {"rayleigh_alpha_per_s", "rayleigh_beta_s"},
     "sources": None,
 }
 
@@ -372,6 +383,9 @@ def parse_line(data: Mapping[str, Any], origin: str = "<memory>") -> LineDefinit
     )
     stagger = r.number("stagger", "contact_wire_m", nonnegative=True, default=0.0)
     presag = _parse_presag(r, spans[2] if spans else None)
+    damping = DampingSpec(
+        alpha_per_s=r.number("damping", "rayleigh_alpha_per_s", nonnegative=True, default=0.0),
+        beta_s=r.number("damping", "rayleigh_beta_s", nonnegative=True, default=0.0))
     left, right = _parse_anchor(r, "left"), _parse_anchor(r, "right")
     if left.horizontal == "tensioned" and right.horizontal == "tensioned":
         p.append("anchoring: at least one end must be horizontally 'fixed' (a line tensioned at "
@@ -395,7 +409,8 @@ def parse_line(data: Mapping[str, Any], origin: str = "<memory>") -> LineDefinit
         encumbrance_m=tuple(enc), dropper_positions_m=tuple(tuple(x) for x in drops),
         contact_wire=contact_wire, messenger_wire=messenger_wire, dropper=dropper,
         supports=supports, contact_wire_height_m=height, stagger_m=stagger, presag=presag,
-        anchor_left=left, anchor_right=right, sources=dict(sources), origin=origin)
+        anchor_left=left, anchor_right=right, damping=damping, sources=dict(sources),
+        origin=origin)
     return _revalidate(line, origin)
 
 

@@ -175,6 +175,8 @@ class Structure:
                 lcols.append(np.repeat(np.arange(sl.start, sl.stop), nd))
                 lvals.append(np.concatenate([out.dN_dL0[:, None] * out.n,
                                              -out.dN_dL0[:, None] * out.n], axis=1).ravel())
+        else:
+            axial["droppers"] = np.zeros(0)
         spr = self.springs
         if spr.dof.size:
             np.add.at(F, spr.dof, spr.stiffness * (q[spr.dof] - spr.rest))

@@ -14,7 +14,9 @@ import logging
 import sys
 from importlib.metadata import entry_points
 
-from . import __version__
+from . import __version__, validate
+
+BUILT_IN = (validate.register,)
 
 ENTRY_POINT_GROUP = "ocl_cosim.commands"
 
@@ -27,6 +29,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="count", default=0,
                         help="more log output (-v info, -vv debug)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for register in BUILT_IN:
+        register(sub)
     for ep in sorted(entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
         try:
             register = ep.load()

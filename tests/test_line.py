@@ -7,7 +7,7 @@ import pytest
 from catenary_fmu.line import STATUSES, LineDefinitionError, load_line, preset_names
 
 PHYSICAL_SECTIONS = ("spans", "contact_wire", "messenger_wire", "dropper", "steady_arm",
-                     "messenger_support", "registration", "stagger", "presag", "anchoring")
+                     "messenger_support", "registration", "stagger", "presag", "anchoring", "damping")
 
 
 def test_the_five_presets_exist():

@@ -1,0 +1,455 @@
+"""Catenary dynamics (seed Eq. 9-10): generalised-alpha time integration from the form-found state.
+
+The equation of motion M U'' + C U' + F(U) = F_ext (seed Eq. 10) is written for the displacement
+u = q - q_static from the form-found configuration. Wires, springs and taut droppers enter through
+the tangent stiffness K at that configuration (geometric stiffness of the tensions included);
+the droppers keep their one nonlinearity exactly: a dropper whose force N0 + k b.u would become
+compressive is slack, and its axial stiffness and static force are removed until it is taut again
+(seed Sec. 2.1). With a set S of slack droppers the internal force is
+
+    F(u) = W + K u - sum_{d in S} (N0_d + k_d b_d.u) b_d                 (piecewise linear)
+
+(b_d: the dropper's unit elongation vector). The wires' own geometric nonlinearity is left out:
+vibration amplitudes of a few centimetres on tensioned wires change the stiffness by far less than
+a per cent (docs/dynamics.md).
+
+Time integration: generalised-alpha (Chung & Hulbert 1993) with spectral radius rho_inf at
+infinite frequency: rho_inf = 1 is the trapezoidal rule (no numerical dissipation, energy kept for
+linear systems); rho_inf < 1 damps only the high, unresolved modes, second order throughout. The
+effective matrix S = (1 - a_m) M + (1 - a_f) gamma dt C + (1 - a_f) beta dt^2 K is factorised once
+per step length; slack droppers are low-rank corrections applied with the Woodbury identity on
+precomputed S^-1 b_d, so a step costs one sparse back-substitution.
+
+Rayleigh damping C = alpha M + beta K with K of the all-taut catenary (seed Eq. 10).
+
+Call order: `CatenaryDynamics.from_statics(statics, DynamicsOptions())` (or the constructor with a
+`DynamicSetup` for any structure) -> `initialize(x, f)` (static deflection
+under the initial contact forces) -> repeatedly either `step(dt, x0, x1, f0, f1)` (forces given as
+a ramp over the step) or, for implicit coupling, `predict(dt, x1, f0)` -> `commit(prediction,
+f1)`; outputs `wire_height(x)`, `wire_velocity(x)`, `support_uplift()`; `get_state()` /
+`set_state()` at any point after `initialize`.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.linalg import lapack
+
+from .catenary import CW
+from .statics import CatenaryStatics
+from .structure import Structure
+
+
+class DynamicsError(ValueError):
+    """A request the dynamic model cannot carry out (bad step, position off the line, ...)."""
+
+
+@dataclass(frozen=True)
+class DynamicsOptions:
+    time_step_s: float = 1e-3  # integration step; longer steps are split into equal sub-steps
+    rho_inf: float = 1.0  # generalised-alpha spectral radius at infinite frequency, in [0, 1]
+    max_active_set_iterations: int = 8
+
+    def __post_init__(self):
+        if not (self.time_step_s > 0 and math.isfinite(self.time_step_s)):
+            raise DynamicsError(f"time_step_s: expected a positive time, got {self.time_step_s!r}")
+        if not 0.0 <= self.rho_inf <= 1.0:
+            raise DynamicsError(f"rho_inf: expected a value in [0, 1], got {self.rho_inf!r}")
+
+
+@dataclass(frozen=True)
+class DynamicSetup:
+    """What the dynamics start from: a structure in static equilibrium at q with lengths L0,
+    Rayleigh coefficients, the wire that carries the moving loads (its nodes at `node_x` along
+    the line) and the DOFs whose uplift is reported (the steady arms)."""
+
+    structure: Structure
+    q: np.ndarray
+    L0: np.ndarray
+    alpha_per_s: float
+    beta_s: float
+    load_wire: int
+    node_x: np.ndarray
+    support_dofs: np.ndarray
+
+
+@dataclass(frozen=True)
+class CatenaryState:
+    """A deep copy of the dynamic state (reduced displacement, velocity, acceleration vectors)."""
+
+    time: float
+    u: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    slack: np.ndarray
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """The affine response of one step to the end-of-step contact forces f1 (one per load):
+    wire height at the loads' end positions w = w_free + G f1, vertical velocity v_free + H f1."""
+
+    dt: float
+    x1: np.ndarray
+    w_free: np.ndarray
+    v_free: np.ndarray
+    G: np.ndarray
+    H: np.ndarray
+    _parts: tuple
+
+
+class BandedCholesky:
+    """Cholesky factor of a symmetric positive definite banded sparse matrix (LAPACK dpbtrf /
+    dpbtrs). The interleaved node numbering of catenary.py keeps the half-bandwidth at about three
+    nodes' DOFs, so a solve costs O(n * bandwidth)."""
+
+    def __init__(self, A: sp.spmatrix):
+        A = sp.coo_matrix(A)
+        n = A.shape[0]
+        upper = A.row <= A.col
+        kd = int(np.max(A.col[upper] - A.row[upper], initial=0))
+        ab = np.zeros((kd + 1, n))
+        np.add.at(ab, (kd + A.row[upper] - A.col[upper], A.col[upper]), A.data[upper])
+        c, info = lapack.dpbtrf(ab, lower=0)
+        if info != 0:
+            raise DynamicsError(f"the effective stiffness matrix is not positive definite "
+                                f"(LAPACK dpbtrf info {info}): some part of the catenary is not "
+                                "held, or a mass or stiffness is negative")
+        self._c = c
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        x, info = lapack.dpbtrs(self._c, b, lower=0)
+        if info != 0:
+            raise DynamicsError(f"banded solve failed (LAPACK dpbtrs info {info})")
+        return x
+
+
+@dataclass
+class _Operator:
+    """Everything that depends on the step length: the factorised S and S^-1 B."""
+
+    dt: float
+    lu: BandedCholesky
+    Z: np.ndarray  # S^-1 B, (n, D)
+    BtZ: np.ndarray  # B^T S^-1 B, (D, D)
+    d_slack: np.ndarray  # (1 - a_f) beta dt^2 k_d: the Woodbury weights
+
+
+class CatenaryDynamics:
+    def __init__(self, setup: DynamicSetup, options: DynamicsOptions = DynamicsOptions()):
+        self.setup = setup
+        self.options = options
+        s = setup.structure
+        self._s = s
+        N = s.n_dofs
+        self.free = np.setdiff1d(np.arange(N), s.fixed_dofs)
+        self._red = np.full(N, -1)
+        self._red[self.free] = np.arange(self.free.size)
+        asm = s.assemble(setup.q, setup.L0, tangent=True)
+        self.K = asm.K.tocsr()[self.free][:, self.free].tocsr()
+        self.M = s.mass_matrix(setup.L0).tocsr()[self.free][:, self.free].tocsr()
+        self.alpha, self.beta = setup.alpha_per_s, setup.beta_s
+        # droppers: unit elongation vectors b_d (reduced), axial stiffness k_d, static force N0_d
+        dr = s.droppers
+        d = s.dim
+        top = self._red[s.pos_dof(dr.top[:, None], np.arange(d))]
+        bot = self._red[s.pos_dof(dr.bottom[:, None], np.arange(d))]
+        r_top = setup.q[s.pos_dof(dr.top[:, None], np.arange(d))]
+        r_bot = setup.q[s.pos_dof(dr.bottom[:, None], np.arange(d))]
+        delta = r_top - r_bot
+        n_vec = delta / np.linalg.norm(delta, axis=1)[:, None]
+        L0 = setup.L0[s.length_slices()["droppers"]]
+        self.k_d = dr.EA / L0 if dr.EA is not None else np.full(dr.count, float(dr.stiffness))
+        self.N0 = asm.axial["droppers"].copy()
+        rows = np.concatenate([top, bot], axis=1).ravel()
+        vals = np.concatenate([n_vec, -n_vec], axis=1).ravel()
+        cols = np.repeat(np.arange(dr.count), 2 * d)
+        keep = rows >= 0
+        self.B = sp.csc_matrix((vals[keep], (rows[keep], cols[keep])),
+                               shape=(self.free.size, dr.count))
+        self.Bt = self.B.T.tocsr()
+        # the same vectors as gather/scatter arrays: b_d.y = sum(y[b_idx[d]] * b_val[d])
+        self._b_idx = np.where(rows.reshape(dr.count, 2 * d) >= 0, rows.reshape(dr.count, 2 * d), 0)
+        self._b_val = np.where(rows.reshape(dr.count, 2 * d) >= 0, vals.reshape(dr.count, 2 * d),
+                               0.0)
+        # generalised-alpha coefficients (Chung & Hulbert 1993)
+        rho = options.rho_inf
+        self.am = (2 * rho - 1) / (rho + 1)
+        self.af = rho / (rho + 1)
+        self.gamma = 0.5 - self.am + self.af
+        self.nb = 0.25 * (1 - self.am + self.af) ** 2
+        self._ops: dict[float, _Operator] = {}
+        # load-wire interpolation data
+        self._x = np.asarray(setup.node_x, float)
+        w = s.wires[setup.load_wire]
+        self._cw_L0 = setup.L0[s.length_slices()[w.name]]
+        cw_z = s.element_dofs(w).reshape(-1, 4, d)[:, :, s.vertical]
+        self._cw_full = cw_z
+        self._cw_red = self._red[cw_z]
+        self._support_red = self._red[np.asarray(setup.support_dofs, int)]
+        self._located: dict[bytes, tuple] = {}
+        self._xl = self._x.tolist()
+        self._cw_L0l = self._cw_L0.tolist()
+        self._state: CatenaryState | None = None
+
+    @classmethod
+    def from_statics(cls, statics: CatenaryStatics,
+                     options: DynamicsOptions = DynamicsOptions()) -> "CatenaryDynamics":
+        """The dynamic catenary starting from a form-found configuration."""
+        m = statics.model
+        setup = DynamicSetup(structure=statics.structure, q=statics.q, L0=statics.L0,
+                             alpha_per_s=statics.line.damping.alpha_per_s,
+                             beta_s=statics.line.damping.beta_s, load_wire=CW, node_x=m.x,
+                             support_dofs=m.dof(CW, m.support_index, m.z))
+        return cls(setup, options)
+
+    # --- set-up --------------------------------------------------------------------------------
+    @property
+    def n_dofs(self) -> int:
+        return self.free.size
+
+    def operator(self, dt: float) -> _Operator:
+        key = round(dt, 15)
+        op = self._ops.get(key)
+        if op is None:
+            c_m = (1 - self.am) + (1 - self.af) * self.gamma * dt * self.alpha
+            c_k = (1 - self.af) * (self.gamma * dt * self.beta + self.nb * dt * dt)
+            lu = BandedCholesky(c_m * self.M + c_k * self.K)
+            Z = lu.solve(self.B.toarray()) if self.B.shape[1] else np.zeros((self.n_dofs, 0))
+            op = _Operator(dt=dt, lu=lu, Z=Z, BtZ=self.Bt @ Z,
+                           d_slack=(1 - self.af) * self.nb * dt * dt * self.k_d)
+            self._ops[key] = op
+        return op
+
+    def load_vector(self, x: np.ndarray, f: np.ndarray) -> np.ndarray:
+        """Vertical point forces f (upwards) at positions x on the contact wire, spread by the
+        element shape functions, as a reduced vector."""
+        out = np.zeros(self.n_dofs)
+        e, coef = self._locate(x)
+        idx = self._cw_red[e]
+        vals = coef * np.asarray(f, float)[:, None]
+        keep = idx >= 0
+        np.add.at(out, idx[keep], vals[keep])
+        return out
+
+    def _locate(self, x):
+        x = np.atleast_1d(np.asarray(x, float))
+        key = x.tobytes()
+        hit = self._located.get(key)
+        if hit is not None:
+            return hit
+        out = self._locate_uncached(x)
+        if len(self._located) > 16:
+            self._located.clear()
+        self._located[key] = out
+        return out
+
+    def _locate_uncached(self, x):
+        lo, hi = float(self._x[0]), float(self._x[-1])
+        n_el = self._x.size - 1
+        e = np.empty(x.size, dtype=int)
+        coef = np.empty((x.size, 4))
+        for p, xp in enumerate(x.tolist()):  # a few points per call: plain floats are fastest
+            if not (lo - 1e-9 <= xp <= hi + 1e-9):
+                raise DynamicsError(f"position x = {xp!r} m is off the line [{lo:g}, {hi:g}] m")
+            k = min(max(bisect.bisect_right(self._xl, xp) - 1, 0), n_el - 1)
+            xa, xb = self._xl[k], self._xl[k + 1]
+            xi = (xp - xa) / (xb - xa)
+            x2, x3, L = xi * xi, xi * xi * xi, self._cw_L0l[k]
+            e[p] = k
+            coef[p] = (1 - 3 * x2 + 2 * x3, L * (xi - 2 * x2 + x3), 3 * x2 - 2 * x3,
+                       L * (x3 - x2))  # cubic Hermite, slopes scaled by L0 (ancf.py)
+        return e, coef
+
+    def _interp(self, vec_red, x, static=None):
+        e, coef = self._locate(x)
+        idx = self._cw_red[e]
+        vals = np.where(idx >= 0, vec_red[np.maximum(idx, 0)], 0.0)
+        out = np.einsum("pa,pa->p", coef, vals)
+        if static is not None:
+            out += np.einsum("pa,pa->p", coef, static[self._cw_full[e]])
+        return out
+
+    # --- state ---------------------------------------------------------------------------------
+    def initialize(self, x=(), f=()) -> None:
+        """Time 0: static equilibrium under vertical forces f at x (the pantographs' static
+        uplift), droppers slackened where that load compresses them."""
+        F = self.load_vector(x, f) if len(x) else np.zeros(self.n_dofs)
+        slack = np.zeros(self.k_d.size, bool)
+        lu = BandedCholesky(self.K)
+        Zk = lu.solve(self.B.toarray()) if self.B.shape[1] else np.zeros((self.n_dofs, 0))
+        BtZ = self.Bt @ Zk
+        for _ in range(self.options.max_active_set_iterations):
+            idx = np.nonzero(slack)[0]
+            y = lu.solve(F + self._b(idx, self.N0[idx]))
+            u = self._woodbury(y, Zk, BtZ, self.k_d, slack)
+            new = self.N0 + self.k_d * self._bt(u) < 0.0
+            if np.array_equal(new, slack):
+                break
+            slack = new
+        zeros = np.zeros(self.n_dofs)
+        self._state = CatenaryState(time=0.0, u=u, v=zeros.copy(), a=zeros.copy(), slack=slack)
+        self._last = (np.atleast_1d(np.asarray(x, float)), np.atleast_1d(np.asarray(f, float)))
+
+    def get_state(self) -> CatenaryState:
+        st = self._require()
+        return CatenaryState(time=st.time, u=st.u.copy(), v=st.v.copy(), a=st.a.copy(),
+                             slack=st.slack.copy())
+
+    def set_state(self, state: CatenaryState) -> None:
+        if state.u.shape != (self.n_dofs,):
+            raise DynamicsError(f"state of {state.u.shape} DOFs does not fit this model "
+                                f"({self.n_dofs} DOFs)")
+        self._state = CatenaryState(time=state.time, u=state.u.copy(), v=state.v.copy(),
+                                    a=state.a.copy(), slack=state.slack.copy())
+
+    def _require(self) -> CatenaryState:
+        if self._state is None:
+            raise DynamicsError("initialize() must be called before stepping or reading outputs")
+        return self._state
+
+    @property
+    def time(self) -> float:
+        return self._require().time
+
+    @property
+    def slack(self) -> np.ndarray:
+        return self._require().slack.copy()
+
+    def dropper_forces(self) -> np.ndarray:
+        st = self._require()
+        return np.where(st.slack, 0.0, self.N0 + self.k_d * self._bt(st.u))
+
+    # --- outputs -------------------------------------------------------------------------------
+    def wire_height(self, x) -> np.ndarray:
+        """Absolute contact-wire height at x [m]."""
+        return self._interp(self._require().u, x, static=self.setup.q)
+
+    def wire_velocity(self, x) -> np.ndarray:
+        """Vertical velocity of the contact wire at x [m/s]."""
+        return self._interp(self._require().v, x)
+
+    def support_uplift(self) -> np.ndarray:
+        """Vertical displacement of the contact wire at every support (steady arm) from its
+        static position [m] (0 where the support is rigid)."""
+        u = self._require().u
+        return np.where(self._support_red >= 0, u[np.maximum(self._support_red, 0)], 0.0)
+
+    # --- stepping ------------------------------------------------------------------------------
+    def step(self, dt: float, x0, x1, f0, f1) -> None:
+        """Advance by dt with loads moving linearly from x0 to x1 and forces ramping from f0 to
+        f1 (arrays, one entry per load); split into equal sub-steps of at most time_step_s."""
+        x0, x1 = np.atleast_1d(np.asarray(x0, float)), np.atleast_1d(np.asarray(x1, float))
+        f0, f1 = np.atleast_1d(np.asarray(f0, float)), np.atleast_1d(np.asarray(f1, float))
+        n = max(1, math.ceil(dt / self.options.time_step_s - 1e-9))
+        h = dt / n
+        for i in range(n):
+            s0, s1 = i / n, (i + 1) / n
+            xa, xb = x0 + (x1 - x0) * s0, x0 + (x1 - x0) * s1
+            fa, fb = f0 + (f1 - f0) * s0, f0 + (f1 - f0) * s1
+            self._last = (xa, fa)
+            tries = self.options.max_active_set_iterations
+            for k in range(tries):
+                if self.commit(self.predict(h, xb, fa, xa), fb, force=k == tries - 1):
+                    break
+
+    def predict(self, dt: float, x1, f0, x0=None) -> Prediction:
+        """One integration step's response to its end forces, with the loads going from x0 (the
+        last positions if None) with forces f0 to x1 with forces f1 still unknown."""
+        if not (dt > 0 and math.isfinite(dt)):
+            raise DynamicsError(f"step: expected a positive step length, got {dt!r}")
+        st = self._require()
+        x1 = np.atleast_1d(np.asarray(x1, float))
+        f0 = np.atleast_1d(np.asarray(f0, float))
+        x0 = self._last[0] if x0 is None else np.atleast_1d(np.asarray(x0, float))
+        if x0.shape != x1.shape:
+            x0 = x1
+        op = self.operator(dt)
+        am, af, g, b = self.am, self.af, self.gamma, self.nb
+        u, v, a = st.u, st.v, st.a
+        u_hat = u + dt * v + dt * dt * (0.5 - b) * a
+        v_hat = v + dt * (1 - g) * a
+        u_c = (1 - af) * u_hat + af * u
+        v_c = (1 - af) * v_hat + af * v
+        slack = st.slack
+        # F_alpha - M (a_m a_n) - C v_c - K_mod u_c + (static forces of slack droppers)
+        rhs = (af * self.load_vector(x0, f0)
+               - self.M @ (am * a + self.alpha * v_c)
+               - self.K @ (u_c + self.beta * v_c))
+        if slack.any():
+            idx = np.nonzero(slack)[0]
+            rhs += self._b(idx, self.N0[idx] + self.k_d[idx] * self._bt(u_c, idx))
+        cols = np.empty((self.n_dofs, 1 + x1.size), order="F")
+        cols[:, 0] = rhs
+        for k, xk in enumerate(x1):
+            cols[:, k + 1] = self.load_vector([xk], [1.0 - af])
+        Y = op.lu.solve(cols)
+        Y = self._woodbury(Y, op.Z, op.BtZ, op.d_slack, slack)
+        a0, Za = Y[:, 0], Y[:, 1:]
+        e, coef = self._locate(x1)
+        idx = self._cw_red[e]
+
+        def at(vec):  # values of reduced vectors at the load points: (P,) or (P, K)
+            safe = np.maximum(idx, 0)
+            vals = np.where((idx >= 0)[..., None] if vec.ndim == 2 else idx >= 0,
+                            vec[safe], 0.0)
+            return np.einsum("pa,pa...->p...", coef, vals)
+
+        static = np.einsum("pa,pa->p", coef, self.setup.q[self._cw_full[e]])
+        u_free = u_hat + b * dt * dt * a0
+        v_free = v_hat + g * dt * a0
+        return Prediction(dt=dt, x1=x1, w_free=static + at(u_free), v_free=at(v_free),
+                          G=b * dt * dt * at(Za), H=g * dt * at(Za),
+                          _parts=(st, u_hat, v_hat, a0, Za, x1))
+
+    def commit(self, pred: Prediction, f1, force: bool = False) -> bool:
+        """Take the predicted step with end forces f1. Returns False (and leaves the state as it
+        was, with an updated guess of the slack droppers) when the step changed a dropper's
+        state: predict again. force=True takes the step whatever the droppers did (the last
+        active-set iteration)."""
+        st, u_hat, v_hat, a0, Za, x1 = pred._parts
+        if st is not self._state:
+            raise DynamicsError("commit() of a prediction made from another state")
+        f1 = np.atleast_1d(np.asarray(f1, float))
+        a1 = a0 + Za @ f1
+        dt, b, g = pred.dt, self.nb, self.gamma
+        u1 = u_hat + b * dt * dt * a1
+        v1 = v_hat + g * dt * a1
+        slack = self.N0 + self.k_d * self._bt(u1) < 0.0
+        if not force and not np.array_equal(slack, st.slack):
+            self._state = CatenaryState(time=st.time, u=st.u, v=st.v, a=st.a, slack=slack)
+            return False
+        self._state = CatenaryState(time=st.time + dt, u=u1, v=v1, a=a1, slack=slack)
+        self._last = (x1, f1)
+        return True
+
+    # --- helpers -------------------------------------------------------------------------------
+    def _bt(self, y: np.ndarray, idx=None) -> np.ndarray:
+        """b_d . y for the droppers idx (all if None); y may be (n,) or (n, k)."""
+        bi = self._b_idx if idx is None else self._b_idx[idx]
+        bv = self._b_val if idx is None else self._b_val[idx]
+        if y.ndim == 1:
+            return np.einsum("dj,dj->d", y[bi], bv)
+        return np.einsum("djk,dj->dk", y[bi], bv)
+
+    def _b(self, idx, weights: np.ndarray) -> np.ndarray:
+        """sum_d weights_d b_d over the droppers idx, as a reduced vector."""
+        out = np.zeros(self.n_dofs)
+        np.add.at(out, self._b_idx[idx].ravel(), (self._b_val[idx] * weights[:, None]).ravel())
+        return out
+
+    def _woodbury(self, Y, Z, BtZ, w, slack):
+        """(S - B_s diag(w) B_s^T)^-1 r from Y = S^-1 r and Z = S^-1 B: the slack droppers'
+        stiffness w removed (Woodbury identity)."""
+        if not slack.any():
+            return Y
+        idx = np.nonzero(slack)[0]
+        Zs = Z[:, idx]
+        small = np.diag(1.0 / w[idx]) - BtZ[np.ix_(idx, idx)]
+        BtY = self._bt(Y, idx)
+        return Y + Zs @ np.linalg.solve(small, BtY)

@@ -1,0 +1,44 @@
+"""EN 50367 evaluation of a recorded run: statistics per pantograph over the evaluation spans.
+
+`evaluate(ts, spans, cutoff_hz, speed_m_s)` -> dict per pantograph with the quantity names of
+shared/reference/en50318_2002.toml (mean, std, statistical_max/min, actual_max/min,
+max_uplift_at_support_mm, contact_loss_percent), the section used and v/c.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .metrics import contact_force_statistics, dimensionless_speed, max_uplift_at_supports
+
+
+def evaluation_section(support_x_m, spans: tuple[int, int]) -> tuple[float, float]:
+    """[start of the first, end of the last] evaluation span (spans counted from 1)."""
+    xs = list(support_x_m)
+    first, last = spans
+    if not 1 <= first <= last <= len(xs) - 1:
+        raise ValueError(f"evaluation.spans: expected spans between 1 and {len(xs) - 1}, got "
+                         f"{list(spans)}")
+    return float(xs[first - 1]), float(xs[last])
+
+
+def evaluate(ts, spans: tuple[int, int], cutoff_hz: float, speed_m_s: float) -> list[dict]:
+    info = ts.info["catenary"]
+    section = evaluation_section(ts.support_x_m, spans)
+    vc = float(dimensionless_speed(speed_m_s, info["contact_wire_tension_N"],
+                                   info["contact_wire_mass_kg_per_m"]))
+    out = []
+    for k in range(ts.x_m.shape[1]):
+        stats = contact_force_statistics(ts.time_s, ts.x_m[:, k], ts.contact_force_N[:, k],
+                                         section, cutoff_hz=cutoff_hz)
+        # uplift at the steady arms while this pantograph is inside the section
+        inside = (ts.x_m[:, k] >= section[0]) & (ts.x_m[:, k] <= section[1])
+        up = max_uplift_at_supports(ts.support_uplift_m[inside],
+                                    np.zeros(ts.support_x_m.size), ts.support_x_m, section)
+        d = stats.as_dict()
+        d["max_uplift_at_support_mm"] = float(up.max_uplift_mm)
+        d["section_m"] = list(section)
+        d["spans"] = list(spans)
+        d["v_over_c"] = vc
+        out.append(d)
+    return out

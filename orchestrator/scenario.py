@@ -1,0 +1,190 @@
+"""Scenario files (TOML): plain data, validated in one place before anything runs.
+
+A scenario says which line (a preset or a line definition file, pre-sag, tensions), which
+pantographs (a preset and parameter overrides, their offsets along the train), the run (speed,
+start and end position of the leading pantograph, time step, element length) and the evaluation
+(spans, filter). Every problem of a file is reported at once, each naming the file, the key and
+what was expected (`ScenarioError`).
+
+    [line]        preset = "en50318-2002" | file = "my-line.toml"; presag_per_mille,
+                  contact_wire_tension_N, messenger_wire_tension_N (0 = the line's)
+    [[pantograph]] preset = "..."; offset_m; any pantograph parameter to override
+    [run]         speed_km_h; start_m; end_m; time_step_s; element_length_m; rho_inf
+    [evaluation]  spans = [5, 6] (1-based, inclusive); cutoff_hz = 20
+    [sources]     "section.key" = "status: where the value comes from"
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+STATUSES = ("verified", "reproduced", "recalled", "derived", "chosen")
+
+
+class ScenarioError(ValueError):
+    def __init__(self, origin: str, problems: list[str]):
+        self.origin = origin
+        self.problems = list(problems)
+        body = "\n".join(f"  - {p}" for p in self.problems)
+        super().__init__(f"invalid scenario {origin}:\n{body}")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    origin: str
+    catenary: Mapping[str, Any]  # for the catenary core factory
+    pantographs: tuple[Mapping[str, Any], ...]  # each with offset_m and the pantograph config
+    speed_m_s: float
+    start_m: float
+    end_m: float
+    time_step_s: float
+    evaluation_spans: tuple[int, int]
+    cutoff_hz: float
+    sources: Mapping[str, str] = field(default_factory=dict)
+    data: Mapping[str, Any] = field(default_factory=dict)  # as read, for the run record
+
+    @property
+    def speed_km_h(self) -> float:
+        return self.speed_m_s * 3.6
+
+
+_LINE_KEYS = {"preset", "file", "presag_per_mille", "contact_wire_tension_N",
+              "messenger_wire_tension_N"}
+_RUN_KEYS = {"speed_km_h", "start_m", "end_m", "time_step_s", "element_length_m", "rho_inf"}
+_EVAL_KEYS = {"spans", "cutoff_hz"}
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ScenarioError(str(path), ["no such file"]) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(str(path), [f"not valid TOML: {exc}"]) from None
+    except OSError as exc:
+        raise ScenarioError(str(path), [f"cannot be read: {exc.strerror or exc}"]) from None
+    return parse_scenario(data, origin=str(path), base_dir=path.parent)
+
+
+def parse_scenario(data: Mapping[str, Any], origin: str = "<memory>",
+                   base_dir: Path | None = None) -> Scenario:
+    p: list[str] = []
+    for key in data:
+        if key not in ("scenario", "line", "pantograph", "run", "evaluation", "sources"):
+            p.append(f"[{key}]: unknown section (expected scenario, line, pantograph, run, "
+                     "evaluation, sources)")
+
+    def table(name):
+        value = data.get(name, {})
+        if not isinstance(value, Mapping):
+            p.append(f"[{name}]: expected a table")
+            return {}
+        return value
+
+    def number(section, tab, key, default=None, positive=False, nonneg=False):
+        if key not in tab:
+            if default is None:
+                p.append(f"{section}.{key}: missing (expected a number)")
+            return default
+        v = tab[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            p.append(f"{section}.{key}: expected a finite number, got {v!r}")
+            return default
+        if positive and not v > 0:
+            p.append(f"{section}.{key}: expected a positive number, got {v!r}")
+        if nonneg and v < 0:
+            p.append(f"{section}.{key}: expected a number >= 0, got {v!r}")
+        return float(v)
+
+    meta = table("scenario")
+    name = str(meta.get("name", Path(origin).stem))
+
+    line = table("line")
+    for key in line:
+        if key not in _LINE_KEYS:
+            p.append(f"line.{key}: unknown key (expected one of {', '.join(sorted(_LINE_KEYS))})")
+    catenary: dict[str, Any] = {}
+    if ("preset" in line) == ("file" in line):
+        p.append("line: expected exactly one of preset (a line preset name) or file (a line "
+                 "definition file)")
+    elif "preset" in line:
+        catenary["line"] = str(line["preset"])
+    else:
+        f = Path(str(line["file"]))
+        if base_dir is not None and not f.is_absolute():
+            f = base_dir / f
+        if not f.exists():
+            p.append(f"line.file: {str(line['file'])!r} does not exist")
+        catenary["line"] = str(f)
+    if "presag_per_mille" in line:
+        catenary["presag_per_mille"] = number("line", line, "presag_per_mille")
+    for key in ("contact_wire_tension_N", "messenger_wire_tension_N"):
+        if key in line:
+            catenary[key] = number("line", line, key, nonneg=True)
+
+    run = table("run")
+    for key in run:
+        if key not in _RUN_KEYS:
+            p.append(f"run.{key}: unknown key (expected one of {', '.join(sorted(_RUN_KEYS))})")
+    speed = number("run", run, "speed_km_h", positive=True)
+    start = number("run", run, "start_m")
+    end = number("run", run, "end_m")
+    dt = number("run", run, "time_step_s", default=1e-3, positive=True)
+    if "element_length_m" in run:
+        catenary["element_length_m"] = number("run", run, "element_length_m", positive=True)
+    if "rho_inf" in run:
+        catenary["rho_inf"] = number("run", run, "rho_inf", nonneg=True)
+    if start is not None and end is not None and not end > start:
+        p.append(f"run.end_m: expected a position beyond start_m ({start:g} m), got {end:g}")
+
+    raw_pans = data.get("pantograph", [])
+    if isinstance(raw_pans, Mapping):
+        raw_pans = [raw_pans]
+    if not isinstance(raw_pans, list) or not raw_pans:
+        p.append("[[pantograph]]: expected at least one pantograph table")
+        raw_pans = []
+    pantographs = []
+    for i, pan in enumerate(raw_pans):
+        where = f"pantograph[{i + 1}]"
+        if not isinstance(pan, Mapping):
+            p.append(f"{where}: expected a table")
+            continue
+        pan = dict(pan)
+        offset = number(where, pan, "offset_m", default=0.0, nonneg=True)
+        pan.pop("offset_m", None)
+        pantographs.append({"offset_m": offset, **pan})
+
+    ev = table("evaluation")
+    for key in ev:
+        if key not in _EVAL_KEYS:
+            p.append(f"evaluation.{key}: unknown key (expected one of "
+                     f"{', '.join(sorted(_EVAL_KEYS))})")
+    spans = ev.get("spans", [5, 6])
+    if (not isinstance(spans, list) or len(spans) != 2
+            or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 1 for s in spans)
+            or spans[1] < spans[0]):
+        p.append(f"evaluation.spans: expected [first, last] span numbers counted from 1, got "
+                 f"{spans!r}")
+        spans = [1, 1]
+    cutoff = number("evaluation", ev, "cutoff_hz", default=20.0, positive=True)
+
+    sources = data.get("sources", {})
+    if not isinstance(sources, Mapping):
+        p.append("[sources]: expected a table of \"section.key\" = \"status: source\"")
+        sources = {}
+    for key, text in sources.items():
+        if not isinstance(text, str) or text.split(":", 1)[0].strip() not in STATUSES:
+            p.append(f"sources.\"{key}\": expected \"STATUS: where from\" with STATUS one of "
+                     f"{', '.join(STATUSES)}, got {text!r}")
+    if p:
+        raise ScenarioError(origin, p)
+    return Scenario(name=name, origin=origin, catenary=catenary, pantographs=tuple(pantographs),
+                    speed_m_s=speed / 3.6, start_m=start, end_m=end, time_step_s=dt,
+                    evaluation_spans=(spans[0], spans[1]), cutoff_hz=cutoff,
+                    sources=dict(sources), data=dict(data))

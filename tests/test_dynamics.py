@@ -1,0 +1,169 @@
+"""Catenary dynamics (seed Eq. 9-10): wave speed, energy, dropper slackening, moving loads."""
+
+import math
+
+import numpy as np
+import pytest
+
+from catenary_fmu.catenary import MeshOptions
+from catenary_fmu.dynamics import CatenaryDynamics, DynamicsOptions, DynamicSetup
+from catenary_fmu.line import load_line
+from catenary_fmu.statics import form_find, solve_equilibrium
+from catenary_fmu.structure import DropperSet, Springs, Structure, Wire
+
+
+def tensioned_wire(length=200.0, h=0.25, T=20000.0, mass=1.35, EI=195.0, EA=1.8e7):
+    """A straight wire, pinned at both ends, tension T, no gravity: the textbook string."""
+    n = int(round(length / h)) + 1
+    x = np.linspace(0.0, length, n)
+    no = np.zeros(0, int)
+    s = Structure(dim=2, n_nodes=n, wires=(Wire("w", np.arange(n), EA, EI, mass),),
+                  droppers=DropperSet(no, no, None, 1.0, 0.0, 0.0, 0.0),
+                  springs=Springs(no, np.zeros(0), np.zeros(0)), mass_nodes=no,
+                  masses=np.zeros(0), fixed_dofs=np.array([0, 1, 4 * (n - 1), 4 * (n - 1) + 1]),
+                  applied=np.zeros(4 * n), gravity=0.0)
+    stretch = 1 + T / EA
+    q = np.zeros(s.n_dofs)
+    q[0::4], q[2::4] = x, stretch
+    L0 = np.diff(x) / stretch
+    return DynamicSetup(structure=s, q=q, L0=L0, alpha_per_s=0.0, beta_s=0.0, load_wire=0,
+                        node_x=x, support_dofs=np.zeros(0, int))
+
+
+def test_transverse_waves_travel_at_sqrt_T_over_m():
+    """A short force pulse at x = 50 m reaches x = 150 m after 100 m / c, c = sqrt(T / m'): on a
+    string the velocity there is c / 2T times the force 100 m / c earlier. 2 %: the wire's EI
+    makes short waves slightly faster (EI k^2 / 2T ~ 0.3 % for this pulse) and the arrival is read
+    as the peak on a 0.2 ms grid."""
+    T, m = 20000.0, 1.35
+    dyn = CatenaryDynamics(tensioned_wire(T=T, mass=m), DynamicsOptions(time_step_s=2e-4))
+    dyn.initialize()
+    dt, tau, t0 = 2e-4, 4e-3, 12e-3
+    c = math.sqrt(T / m)
+    times = np.arange(1, int(1.05 * 100.0 / c / dt) + 1) * dt
+    pulse = lambda t: 100.0 * math.exp(-(((t - t0) / tau) ** 2))  # noqa: E731
+    w = []
+    for t in times:
+        dyn.step(dt, [50.0], [50.0], [pulse(t - dt)], [pulse(t)])
+        w.append(dyn.wire_velocity([150.0])[0])
+    arrival = times[int(np.argmax(w))] - t0
+    assert 100.0 / arrival == pytest.approx(c, rel=0.02)
+
+
+@pytest.mark.parametrize("rho_inf", [1.0, 0.8])
+def test_undamped_free_vibration_keeps_its_energy_as_the_integrator_promises(rho_inf):
+    """rho_inf = 1 (trapezoidal rule) keeps the energy of a linear undamped system exactly;
+    rho_inf < 1 only dissipates: energy never grows, and the low modes lose almost nothing."""
+    setup = tensioned_wire(length=50.0, h=0.5)
+    dyn = CatenaryDynamics(setup, DynamicsOptions(time_step_s=1e-3, rho_inf=rho_inf))
+    dyn.initialize([20.0], [200.0])  # released from the static shape under a point load
+    energy = []
+    for _ in range(2000):  # 2 s: about 5 periods of the fundamental (2.43 Hz)
+        st = dyn.get_state()
+        energy.append(0.5 * st.v @ (dyn.M @ st.v) + 0.5 * st.u @ (dyn.K @ st.u))
+        dyn.step(1e-3, [20.0], [20.0], [0.0], [0.0])
+    energy = np.array(energy[1:])  # from the first step on the load is gone
+    if rho_inf == 1.0:
+        assert np.ptp(energy) < 1e-9 * energy[0]
+    else:
+        # the alpha-level scheme exchanges a little energy within a period; over periods the
+        # envelope only decays, and the resolved modes keep almost all of it
+        period = 411  # steps of the fundamental
+        assert energy[-period:].max() <= energy[:period].max()
+        assert energy[-period:].max() > 0.95 * energy[:period].max()
+
+
+@pytest.fixture(scope="module")
+def en50318():
+    return form_find(load_line("en50318-2002"), MeshOptions(element_length_m=1.0, dim=2))
+
+
+def test_static_deflection_matches_the_nonlinear_statics_with_slack_droppers(en50318):
+    """Under a 300 N uplift at a dropper the linearised model with piecewise-linear droppers
+    agrees with the full nonlinear static solve (tension-only droppers) within 1 % of the uplift:
+    the wires' geometric nonlinearity is that small."""
+    st = en50318
+    dyn = CatenaryDynamics.from_statics(st)
+    x = np.array([270.0])  # the mid-span dropper of span 5
+    dyn.initialize(x, [300.0])
+    assert dyn.slack.any()  # the load compresses the dropper under it
+    uplift_lin = dyn.wire_height(x)[0] - dyn.wire_height(x)[0] * 0 - st.q[0] * 0
+    load = st.point_load_vectors(x).toarray()[:, 0] * 300.0
+    q, _, _ = solve_equilibrium(st.structure, st.q, st.L0, extra_force=load)
+    z_nl = load @ q / 300.0
+    z0 = load @ st.q / 300.0
+    assert uplift_lin - z0 == pytest.approx(z_nl - z0, rel=1e-2)
+    del uplift_lin
+
+
+def test_droppers_slacken_and_tension_again(en50318):
+    """A large upward force pulse at a dropper compresses it (slack, zero force); once the pulse
+    is gone the dropper carries its static force again."""
+    dyn = CatenaryDynamics.from_statics(en50318, DynamicsOptions(time_step_s=1e-3))
+    dyn.initialize()
+    j = int(np.argmin(np.abs(dyn.setup.node_x[en50318.model.dropper_index] - 270.0)))
+    static = dyn.dropper_forces()[j]
+    assert static > 0
+    slack, force = [], []
+    for i in range(1500):
+        f = 400.0 if i < 300 else 0.0
+        dyn.step(1e-3, [270.0], [270.0], [f], [f])
+        slack.append(dyn.slack[j])
+        force.append(dyn.dropper_forces()[j])
+    slack, force = np.array(slack), np.array(force)
+    assert slack[:300].any() and np.all(force[slack] == 0.0)
+    # released: the dropper is taut again and its force vibrates about the static value
+    late = slice(1000, 1500)
+    assert not slack[late].all() and np.mean(~slack[late]) > 0.5
+    assert np.mean(force[late]) == pytest.approx(static, rel=0.25)
+
+
+def test_moving_load_reciprocity_and_interpolation(en50318):
+    """Maxwell-Betti: the wire height change at b under a unit load at a equals that at a under a
+    unit load at b (same spreading and interpolation functions), including between nodes."""
+    dyn = CatenaryDynamics.from_statics(en50318)
+    a, b = 263.37, 281.9
+    dyn.initialize()
+    w0a, w0b = dyn.wire_height([a])[0], dyn.wire_height([b])[0]
+    dyn.initialize([a], [1.0])
+    wab = dyn.wire_height([b])[0] - w0b
+    dyn.initialize([b], [1.0])
+    wba = dyn.wire_height([a])[0] - w0a
+    assert wab == pytest.approx(wba, rel=1e-9)
+    # the static wire height is the form-found one, continuous across element boundaries
+    xs = np.linspace(259.5, 260.5, 11)
+    dyn.initialize()
+    h = dyn.wire_height(xs)
+    assert np.max(np.abs(np.diff(h))) < 1e-4
+
+
+def test_state_rollback_is_bit_identical(en50318):
+    dyn = CatenaryDynamics.from_statics(en50318)
+    dyn.initialize([30.0], [120.0])
+    for i in range(5):
+        dyn.step(1e-3, [30.0 + i * 0.08], [30.0 + (i + 1) * 0.08], [120.0], [125.0])
+    saved = dyn.get_state()
+    runs = []
+    for _ in range(2):
+        dyn.set_state(saved)
+        for i in range(20):
+            dyn.step(2e-3, [30.4 + i * 0.16], [30.56 + i * 0.16], [125.0], [110.0 + i])
+        runs.append((dyn.wire_height([33.6]).copy(), dyn.get_state().u.copy()))
+    assert np.array_equal(runs[0][0], runs[1][0]) and np.array_equal(runs[0][1], runs[1][1])
+    saved.u[:] = 0.0  # the saved state is a copy, not a view of the model
+    dyn.set_state(dyn.get_state())
+    assert np.any(dyn.get_state().u != 0.0)
+
+
+def test_predict_is_the_affine_response_of_step(en50318):
+    """predict/commit (implicit coupling) and step (forces given) take the same step."""
+    a = CatenaryDynamics.from_statics(en50318)
+    b = CatenaryDynamics.from_statics(en50318)
+    for d in (a, b):
+        d.initialize([30.0], [120.0])
+    pred = a.predict(1e-3, [30.08], [120.0], [30.0])
+    w_pred = pred.w_free + pred.G @ [150.0]
+    assert a.commit(pred, [150.0])
+    b.step(1e-3, [30.0], [30.08], [120.0], [150.0])
+    assert a.wire_height([30.08])[0] == pytest.approx(w_pred[0], abs=1e-12)
+    np.testing.assert_allclose(a.get_state().u, b.get_state().u, rtol=1e-12, atol=1e-15)
