@@ -37,7 +37,8 @@ class PantographCore(Protocol):
     head_height: float
     head_velocity: float
 
-    def initialize(self, wire_height: float, speed: float = 0.0) -> None: ...
+    def initialize(self, wire_height: float, speed: float = 0.0,
+                   working_height: float | None = None) -> None: ...
     def step(self, dt: float, wire_height: float, wire_velocity: float, speed: float,
              wire_height_end: float | None = None,
              wire_velocity_end: float | None = None) -> None: ...

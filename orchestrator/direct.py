@@ -97,12 +97,14 @@ class DirectRun:
         P = len(pans)
         x = self.positions(0)
         # static start: pantographs in equilibrium against the statically deflected wire
+        # the pantographs give F0 (+ F_aero) at the line's nominal contact-wire height
+        working = float(cat.info["contact_wire_height_m"])
         f = np.zeros(P)
         for _ in range(50):  # fixed point between the pantographs' statics and the wire's
             cat.initialize(x, f)
             w = cat.wire_height(x)
             for k, p in enumerate(pans):
-                p.initialize(float(w[k]), v)
+                p.initialize(float(w[k]), v, working_height=working)
             f_new = np.array([p.contact_force for p in pans])
             if np.max(np.abs(f_new - f)) < 1e-9:
                 break
@@ -110,7 +112,7 @@ class DirectRun:
         cat.initialize(x, f)
         w = cat.wire_height(x)
         for k, p in enumerate(pans):
-            p.initialize(float(w[k]), v)
+            p.initialize(float(w[k]), v, working_height=working)
         f = np.array([p.contact_force for p in pans])
         support_x = np.asarray(cat.info["support_x_m"], float)
         T = n_steps + 1

@@ -9,14 +9,33 @@ repeatedly, reading the output properties after each step; ``get_state()`` / ``s
 point after `initialize`. Calling `initialize` again starts over.
 
 Coordinates. The displacements z_i (head first, upward positive) are measured from a reference
-configuration in which every spring is unstrained and the head touches the wire without
-penetration; `initialize` fixes that reference at the given wire height, i.e. the lumped model is
-linearised about the working height. Absolute head height = reference height + z_1.
+configuration in which the head touches the wire without penetration and the springs between the
+masses are unstrained; `initialize` fixes that reference at the given wire height, i.e. the lumped
+model is linearised about the working height. Absolute head height = reference height + z_1.
 
 Equations (reference/pantographs.toml, seed Eq. (11)):
-    M z'' + C z' + K z = F0 e_low + F_aero(v) e_aero - f_c e_head,
+    M z'' + C z' + K z = (F0 + P) e_low + F_aero(v) e_aero - f_c e_head,
     f_c = k_s (z_head - z_wire)  if positive, else 0 (loss of contact),
-with f_c the force that pushes the wire up.
+with f_c the force that pushes the wire up and P the constant roof-spring preload below: the roof
+spring acts on the lowest mass with -k_roof z_low + P, so it is unstrained at z_low = P / k_roof.
+
+Static uplift convention. The static uplift force F0 is the contact force the pantograph exerts on
+the wire at standstill at its working height (EN 50206-1 definition, recalled; EN 50318 practice).
+The roof spring k_roof (the last spring of the chain, lowest mass to roof) gives the height
+dependence of that force, not an offset at the working height. So `initialize` fixes the preload
+P = k_roof z_low, with z the static contact equilibrium of the chain *without* the roof spring
+under F0 + F_aero(speed): the roof spring is unstrained there, so z is also the equilibrium of the
+full chain and the initial static contact force is F0 + F_aero(speed) exactly (to round-off),
+whatever k_roof. (Taking all springs unstrained with the head touching the wire, as this module
+did before, gave less, e.g. 118.47 N instead of 120 N for en50318-2002: its 50 N/m roof spring
+took up the ~31 mm static deflection of the chain.) P is part of the state and does not change
+after `initialize`; away from that state the roof spring acts with its stiffness: a wire held dz
+above the initial height lowers the steady contact force by k_eff dz, with k_eff the series
+stiffness of the contact spring and the whole chain down to the roof, and a later speed change
+adds the share of the change of F_aero that the chain passes to the wire. Where no static contact
+exists without the roof spring, P = 0 (all springs unstrained at the reference, as before): when
+the net uplift F0 + F_aero is not positive (the head then rests off the wire) or a spring between
+head and lowest mass is zero (a warning is logged).
 
 Integrator. Newmark's average-acceleration rule (beta = 1/4, gamma = 1/2, the trapezoidal rule):
 implicit, unconditionally stable for the stiff contact spring, second order, no numerical
@@ -34,7 +53,9 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -71,11 +92,17 @@ def _chain(values: tuple[float, ...], n: int) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class PantographState:
-    """A snapshot of `LumpedPantograph`; arrays are private read-only copies."""
+    """A snapshot of `LumpedPantograph`; arrays are private read-only copies.
+
+    A snapshot made by `LumpedPantograph.get_state` holds the state vectors as tuples of floats
+    (private ``_vectors``) and builds the three read-only arrays on first access, so taking a
+    snapshot for a trial step costs no array work; `set_state` restores from the tuples.
+    """
 
     time: float
     time_error: float               # Kahan compensation of `time`
-    reference_height: float         # absolute height of the unstrained reference [m]
+    reference_height: float         # absolute head height of the reference configuration [m]
+    roof_preload: float             # constant roof-spring preload P fixed at initialize [N]
     displacements: np.ndarray       # [m], head first
     velocities: np.ndarray          # [m/s]
     accelerations: np.ndarray       # [m/s^2], needed by the Newmark rule
@@ -85,11 +112,33 @@ class PantographState:
     wire_velocity: float            # last wire input [m/s]
     speed: float                    # last speed input [m/s]
 
+    def __getattr__(self, name: str):
+        # Only reached for attributes missing from the instance: the lazy arrays of a snapshot.
+        if name in _VECTOR_FIELDS:
+            vectors = self.__dict__.get("_vectors")
+            if vectors is not None:
+                u, v, a = vectors
+                n = len(u)
+                packed = np.array(u + v + a)    # one read-only buffer, three views of it
+                packed.setflags(write=False)
+                self.__dict__.update(displacements=packed[:n], velocities=packed[n:2 * n],
+                                     accelerations=packed[2 * n:])
+                return self.__dict__[name]
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
-def _frozen_copy(array: np.ndarray) -> np.ndarray:
-    copy = np.array(array, dtype=float, copy=True)
-    copy.setflags(write=False)
-    return copy
+
+_VECTOR_FIELDS = frozenset({"displacements", "velocities", "accelerations"})
+
+
+def _snapshot(fields: dict) -> PantographState:
+    """A PantographState without the per-field frozen __setattr__ of the generated __init__.
+
+    `fields` holds the scalar fields and ``_vectors`` (the state vectors as tuples of floats),
+    from which the array fields are built on first access (`PantographState.__getattr__`).
+    """
+    state = object.__new__(PantographState)
+    state.__dict__.update(fields)
+    return state
 
 
 def _finite(name: str, value: float) -> float:
@@ -99,12 +148,119 @@ def _finite(name: str, value: float) -> float:
     return value
 
 
+def _vector(name: str, values, n: int) -> tuple[float, ...]:
+    if np.shape(values) != (n,):
+        raise ValueError(f"state.{name}: expected {n} values (one per mass), got shape "
+                         f"{np.shape(values)}")
+    return tuple(np.array(values, dtype=float).tolist())
+
+
+class _Plan(NamedTuple):
+    """What the sub-steps of a step of length dt need: fixed per (model, dt)."""
+
+    h: float                        # sub-step length [s]
+    fractions: tuple[float, ...]    # k / n, k = 1..n: where each sub-step ends in the ramp
+    c4h: float                      # 4 / h
+    c2h: float                      # 2 / h
+    c4h2: float                     # 4 / h^2
+    stiffness_dot: Callable         # K @ x
+    damping_dot: Callable           # C @ x
+    inv_free_dot: Callable          # K_eff^-1 @ x, head off the wire
+    inv_contact_dot: Callable       # (K_eff + k_s e_head e_head^T)^-1 @ x
+    masses: tuple[float, ...]       # diag M
+    ks: float                       # contact stiffness
+    x: np.ndarray                   # scratch input vector of the products (filled in place)
+
+
+# The sub-step loops, unrolled for two and three masses. Newmark (beta = 1/4, gamma = 1/2) in
+# increments du (less round-off than in u_new):
+#     K_eff du = F - K u + M (4/h v + a) + C v,   K_eff = K + 4/h^2 M + 2/h C,
+#     u <- u + du,  v <- 2/h du - v,  a <- 4/h^2 (du - h v) - a,
+# with the active set of seed Eq. (11): solve with the contact set of the previous sub-step and
+# switch once if the resulting penetration contradicts it (in contact the head row of the
+# right-hand side gets -k_s (u_head - gap)). Each line is the component of that array expression,
+# term by term in the same order, so the rounding is that of the array form; only the products
+# with K, C and the inverses are numpy (BLAS) calls. `gap` is the wire displacement at the
+# sub-step end. Returns (u, v, a, contact, penetration at the end).
+
+def _substeps_2(u, v, a, contact, force, w0, dw, ref, plan):
+    (u0, u1), (v0, v1), (a0, a1) = u, v, a
+    h, fractions, c4h, c2h, c4h2, k_dot, c_dot, free_dot, contact_dot, masses, ks, x = plan
+    (f0, f1), (m0, m1) = force, masses
+    penetration = 0.0
+    for fraction in fractions:
+        gap = w0 + dw * fraction - ref
+        x[0] = u0; x[1] = u1                            # noqa: E702
+        ku0, ku1 = k_dot(x).tolist()
+        x[0] = v0; x[1] = v1                            # noqa: E702
+        cv0, cv1 = c_dot(x).tolist()
+        r0 = f0 - ku0 + m0 * (c4h * v0 + a0) + cv0
+        r1 = f1 - ku1 + m1 * (c4h * v1 + a1) + cv1
+        for _ in range(2):
+            x[1] = r1
+            if contact:
+                x[0] = r0 - ks * (u0 - gap)
+                d0, d1 = contact_dot(x).tolist()
+            else:
+                x[0] = r0
+                d0, d1 = free_dot(x).tolist()
+            penetration = (u0 + d0) - gap
+            if (penetration >= 0.0) == contact:
+                break
+            contact = not contact
+        u0, u1 = u0 + d0, u1 + d1
+        a0, a1 = c4h2 * (d0 - h * v0) - a0, c4h2 * (d1 - h * v1) - a1
+        v0, v1 = c2h * d0 - v0, c2h * d1 - v1
+    return (u0, u1), (v0, v1), (a0, a1), contact, penetration
+
+
+def _substeps_3(u, v, a, contact, force, w0, dw, ref, plan):
+    (u0, u1, u2), (v0, v1, v2), (a0, a1, a2) = u, v, a
+    h, fractions, c4h, c2h, c4h2, k_dot, c_dot, free_dot, contact_dot, masses, ks, x = plan
+    (f0, f1, f2), (m0, m1, m2) = force, masses
+    penetration = 0.0
+    for fraction in fractions:
+        gap = w0 + dw * fraction - ref
+        x[0] = u0; x[1] = u1; x[2] = u2                 # noqa: E702
+        ku0, ku1, ku2 = k_dot(x).tolist()
+        x[0] = v0; x[1] = v1; x[2] = v2                 # noqa: E702
+        cv0, cv1, cv2 = c_dot(x).tolist()
+        r0 = f0 - ku0 + m0 * (c4h * v0 + a0) + cv0
+        r1 = f1 - ku1 + m1 * (c4h * v1 + a1) + cv1
+        r2 = f2 - ku2 + m2 * (c4h * v2 + a2) + cv2
+        for _ in range(2):
+            x[1] = r1; x[2] = r2                        # noqa: E702
+            if contact:
+                x[0] = r0 - ks * (u0 - gap)
+                d0, d1, d2 = contact_dot(x).tolist()
+            else:
+                x[0] = r0
+                d0, d1, d2 = free_dot(x).tolist()
+            penetration = (u0 + d0) - gap
+            if (penetration >= 0.0) == contact:
+                break
+            contact = not contact
+        u0, u1, u2 = u0 + d0, u1 + d1, u2 + d2
+        a0, a1, a2 = (c4h2 * (d0 - h * v0) - a0, c4h2 * (d1 - h * v1) - a1,
+                      c4h2 * (d2 - h * v2) - a2)
+        v0, v1, v2 = c2h * d0 - v0, c2h * d1 - v1, c2h * d2 - v2
+    return (u0, u1, u2), (v0, v1, v2), (a0, a1, a2), contact, penetration
+
+
+_SUBSTEPS = {2: _substeps_2, 3: _substeps_3}
+
+
 class LumpedPantograph:
     """A 2- or 3-mass pantograph stepped against a prescribed wire height.
 
     Owns its parameters (immutable), the cached sub-step operators and the state (time,
-    displacements, velocities, accelerations, contact set, last inputs). The caller owns the
-    clock: `time` only sums the step lengths it is given.
+    displacements, velocities, accelerations, contact set, roof preload, last inputs). The caller
+    owns the clock: `time` only sums the step lengths it is given.
+
+    Speed: the state vectors are kept as tuples of Python floats and the element-wise Newmark
+    updates are done on floats, in the same order of operations as the array expressions of the
+    docstring (IEEE arithmetic is the same either way); only the matrix-vector products go
+    through numpy, so the results do not depend on that choice.
     """
 
     def __init__(self, params: PantographParams, *, max_substep: float = DEFAULT_MAX_SUBSTEP_S):
@@ -115,43 +271,87 @@ class LumpedPantograph:
             raise ValueError(f"max_substep: expected a time > 0 s, got {max_substep!r}")
         self._params = params
         self._max_substep = max_substep
+        self._n = params.n_masses
         self._mass, self._damping, self._stiffness = system_matrices(params)
-        self._masses = np.diag(self._mass).copy()
+        self._masses = tuple(np.diag(self._mass).tolist())
+        self._substeps = _SUBSTEPS[self._n]
         self._ks = params.contact_stiffness_N_per_m
         self._head_spring = np.zeros_like(self._stiffness)
         self._head_spring[_HEAD, _HEAD] = self._ks
+        self._roof_stiffness = params.stiffness_N_per_m[-1]
+        # The chain without its roof spring (the last spring set to 0: the same matrix otherwise).
+        self._chain_without_roof = _chain(params.stiffness_N_per_m[:-1] + (0.0,), self._n)
         self._operators: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._plans: dict[float, _Plan] = {}
+        self._force_key: tuple[float, float] | None = None     # (speed, preload) of _force_vector
+        self._force_vector: tuple[float, ...] = ()
         self._initialized = False
 
     # -- set-up --------------------------------------------------------------------------------
 
-    def initialize(self, wire_height: float, speed: float = 0.0) -> None:
+    def initialize(self, wire_height: float, speed: float = 0.0,
+                   working_height: float | None = None) -> None:
         """Time 0, at rest in static equilibrium against a wire held at `wire_height` [m].
 
-        The equilibrium is solved with the contact spring (so the contact force follows from the
-        statics, e.g. slightly below F0 + F_aero when the roof spring is not soft). If the net
-        uplift is not positive the head rests off the wire with zero force.
+        Fixes the roof-spring preload (module docstring) so that the roof spring is unstrained in
+        the static equilibrium against a wire at `working_height` [m] (default: `wire_height`):
+        there the contact force is F0 + F_aero(speed), whatever the roof stiffness. Give the
+        line's nominal contact-wire height so that the result does not depend on where along the
+        line the run starts; against a wire dz higher the static force is lower by k_eff dz.
+        If the net uplift is not positive the head rests off the wire with zero force.
         """
         wire_height = _finite("wire_height", wire_height)
         speed = _finite("speed", speed)
-        force = self._external_force(speed)
-        u, contact = self._static_solution(force)
+        working = wire_height if working_height is None else _finite("working_height",
+                                                                     working_height)
+        u, preload = self._preloaded_static_solution(self._external_force(speed, 0.0))
+        contact = True
+        if u is not None and working != wire_height:
+            # u is relative to a wire at the working height; displacements are measured from a
+            # reference at wire_height, so the unstrained roof spring sits (working - wire) higher
+            preload = self._roof_stiffness * (float(u[-1]) + working - wire_height)
+            u, contact = self._static_solution(self._external_force(speed, preload))
+        if u is None:
+            u, contact = self._static_solution(self._external_force(speed, 0.0))
         self._time, self._time_error = 0.0, 0.0
         self._ref = wire_height
-        self._u, self._v, self._a = u, np.zeros_like(u), np.zeros_like(u)
+        self._preload = preload
+        self._u = tuple(u.tolist())
+        self._v = self._a = (0.0,) * self._n
         self._contact = contact
-        self._force = self._ks * u[_HEAD] if contact else 0.0
+        self._force = self._ks * self._u[_HEAD] if contact else 0.0
         self._wire, self._wire_velocity, self._speed = wire_height, 0.0, speed
+        self._force_key = None
         self._initialized = True
-        logger.debug("pantograph initialised at %.4f m: contact force %.3f N", wire_height,
-                     self._force)
+        logger.debug("pantograph initialised at %.4f m: contact force %.3f N, roof preload "
+                     "%.4f N", wire_height, self._force, preload)
 
-    def _external_force(self, speed: float) -> np.ndarray:
-        force = np.zeros(self._params.n_masses)
+    def _external_force(self, speed: float, preload: float) -> np.ndarray:
+        force = np.zeros(self._n)
         force[-1] += self._params.static_force_N            # F0 on the lowest mass
+        force[-1] += preload                                # roof-spring preload P
         if self._params.aero_mass_index is not None:         # pantographs.toml aerodynamic law
             force[self._params.aero_mass_index] += self._params.aerodynamic_force(speed)
         return force
+
+    def _preloaded_static_solution(self, force: np.ndarray) -> tuple[np.ndarray | None, float]:
+        """(u, P): contact equilibrium of the chain without the roof spring and the preload P.
+
+        With the preload P = k_roof u_low on the lowest mass the roof spring is unstrained at u,
+        so u is also the equilibrium of the full chain. (None, 0.0) when there is no roof spring
+        or no such equilibrium (module docstring).
+        """
+        if self._roof_stiffness == 0.0:
+            return None, 0.0                    # no roof spring: nothing to preload
+        try:
+            u = np.linalg.solve(self._chain_without_roof + self._head_spring, force)
+        except np.linalg.LinAlgError:
+            logger.warning("pantograph: a spring between head and lowest mass is 0, so the "
+                           "uplift cannot reach the wire; the roof spring is not preloaded")
+            return None, 0.0
+        if not u[_HEAD] >= 0.0:
+            return None, 0.0                    # net uplift <= 0: the head rests off the wire
+        return u, self._roof_stiffness * float(u[-1])
 
     def _static_solution(self, force: np.ndarray) -> tuple[np.ndarray, bool]:
         """Equilibrium K z + f_c e_head = force with the wire at the reference (seed Eq. (11))."""
@@ -176,7 +376,46 @@ class LumpedPantograph:
         those are given. Eq. (11) has no contact damping, so the wire velocity does not enter the
         force; it is kept as the last input.
         """
-        self._require_initialized()
+        if not self._initialized:
+            self._require_initialized()
+        try:                                    # fast path: one finiteness test for all inputs
+            step_s, w0 = float(dt), float(wire_height)
+            w1 = w0 if wire_height_end is None else float(wire_height_end)
+            wv0 = float(wire_velocity)
+            wv1 = wv0 if wire_velocity_end is None else float(wire_velocity_end)
+            v = float(speed)
+            valid = step_s > 0.0 and math.isfinite(step_s + w0 + w1 + wv0 + wv1 + v)
+        except Exception:                       # noqa: BLE001 - reported by the exact checks
+            valid = False
+        if not valid:                           # one by one: the named error (or an overflow)
+            step_s, w0, w1, wv1, v = self._checked_step_inputs(
+                dt, wire_height, wire_velocity, speed, wire_height_end, wire_velocity_end)
+
+        plan = self._plans.get(step_s)
+        if plan is None:
+            plan = self._plan(step_s)
+        key = (v, self._preload)                # the load vector, cached per speed and preload
+        if key != self._force_key:
+            self._force_vector = tuple(self._external_force(v, self._preload).tolist())
+            self._force_key = key
+
+        self._u, self._v, self._a, contact, penetration = self._substeps(
+            self._u, self._v, self._a, self._contact, self._force_vector, w0, w1 - w0,
+            self._ref, plan)
+        self._contact = contact
+        self._force = self._ks * penetration if contact and penetration > 0.0 else 0.0
+
+        # Kahan summation: many steps do not drift (STYLE.md, "time += step").
+        y = step_s - self._time_error
+        t = self._time + y
+        self._time_error = (t - self._time) - y
+        self._time = t
+        self._wire, self._wire_velocity, self._speed = w1, wv1, v
+
+    @staticmethod
+    def _checked_step_inputs(dt, wire_height, wire_velocity, speed, wire_height_end,
+                             wire_velocity_end) -> tuple[float, float, float, float, float]:
+        """The inputs of `step` as floats, checked one by one (named errors)."""
         dt = _finite("dt", dt)
         if dt <= 0.0:
             raise ValueError(f"dt: expected a step > 0 s, got {dt!r}")
@@ -185,17 +424,20 @@ class LumpedPantograph:
         wv = _finite("wire_velocity", wire_velocity)
         if wire_velocity_end is not None:
             wv = _finite("wire_velocity_end", wire_velocity_end)
-        speed = _finite("speed", speed)
+        return dt, w0, w1, wv, _finite("speed", speed)
 
+    def _plan(self, dt: float) -> _Plan:
+        """Sub-step length, ramp fractions, operators and Newmark coefficients for a step dt."""
         n = max(1, math.ceil(dt / self._max_substep - 1e-9))
         h = dt / n
         inv_free, inv_contact = self._operator(h)
-        force = self._external_force(speed)
-        for k in range(1, n + 1):
-            gap = w0 + (w1 - w0) * (k / n) - self._ref
-            self._substep(h, gap, force, inv_free, inv_contact)
-        self._advance_time(dt)
-        self._wire, self._wire_velocity, self._speed = w1, wv, speed
+        if len(self._plans) > 8:
+            self._plans.clear()
+        plan = _Plan(h, tuple(k / n for k in range(1, n + 1)), 4.0 / h, 2.0 / h, 4.0 / h**2,
+                     self._stiffness.dot, self._damping.dot, inv_free.dot, inv_contact.dot,
+                     self._masses, self._ks, np.empty(self._n))
+        self._plans[dt] = plan
+        return plan
 
     def _operator(self, h: float) -> tuple[np.ndarray, np.ndarray]:
         """Inverse effective stiffness (free, in contact) of a Newmark sub-step of length h."""
@@ -205,38 +447,6 @@ class LumpedPantograph:
             k_eff = self._stiffness + (4.0 / h**2) * self._mass + (2.0 / h) * self._damping
             self._operators[h] = (np.linalg.inv(k_eff), np.linalg.inv(k_eff + self._head_spring))
         return self._operators[h]
-
-    def _substep(self, h: float, gap: float, force: np.ndarray, inv_free: np.ndarray,
-                 inv_contact: np.ndarray) -> None:
-        """One Newmark average-acceleration sub-step; `gap` is the wire displacement at its end."""
-        u, v, a = self._u, self._v, self._a
-        # Newmark (beta = 1/4, gamma = 1/2) in increments du (less round-off than in u_new):
-        # K_eff du = F - K u + M (4/h v + a) + C v,  K_eff = K + 4/h^2 M + 2/h C.
-        rhs = force - self._stiffness @ u + self._masses * ((4.0 / h) * v + a) + self._damping @ v
-        contact = self._contact
-        for _ in range(2):                      # active set of seed Eq. (11)
-            if contact:
-                shifted = rhs.copy()
-                shifted[_HEAD] -= self._ks * (u[_HEAD] - gap)
-                du = inv_contact @ shifted
-            else:
-                du = inv_free @ rhs
-            penetration = (u[_HEAD] + du[_HEAD]) - gap
-            if (penetration >= 0.0) == contact:
-                break
-            contact = not contact
-        self._u = u + du
-        self._v = (2.0 / h) * du - v
-        self._a = (4.0 / h**2) * (du - h * v) - a
-        self._contact = contact
-        self._force = self._ks * penetration if contact and penetration > 0.0 else 0.0
-
-    def _advance_time(self, dt: float) -> None:
-        # Kahan summation: many steps do not drift (STYLE.md, "time += step").
-        y = dt - self._time_error
-        t = self._time + y
-        self._time_error = (t - self._time) - y
-        self._time = t
 
     def _require_initialized(self) -> None:
         if not self._initialized:
@@ -270,20 +480,26 @@ class LumpedPantograph:
         return self._contact
 
     @property
+    def roof_preload(self) -> float:
+        """Constant roof-spring preload P [N] fixed by `initialize` (module docstring)."""
+        self._require_initialized()
+        return self._preload
+
+    @property
     def head_height(self) -> float:
         """Absolute head height [m]."""
         self._require_initialized()
-        return self._ref + float(self._u[_HEAD])
+        return self._ref + self._u[_HEAD]
 
     @property
     def head_velocity(self) -> float:
         """Head velocity [m/s], upward positive."""
         self._require_initialized()
-        return float(self._v[_HEAD])
+        return self._v[_HEAD]
 
     @property
     def reference_height(self) -> float:
-        """Absolute head height of the unstrained reference configuration [m]."""
+        """Absolute head height of the reference configuration (module docstring) [m]."""
         self._require_initialized()
         return self._ref
 
@@ -291,40 +507,42 @@ class LumpedPantograph:
     def displacements(self) -> np.ndarray:
         """Displacements from the reference [m], head first (a copy)."""
         self._require_initialized()
-        return self._u.copy()
+        return np.array(self._u)
 
     @property
     def velocities(self) -> np.ndarray:
         """Velocities [m/s], head first (a copy)."""
         self._require_initialized()
-        return self._v.copy()
+        return np.array(self._v)
 
     # -- state ---------------------------------------------------------------------------------
 
     def get_state(self) -> PantographState:
         """An independent snapshot; `set_state` of it restores the model exactly."""
-        self._require_initialized()
-        return PantographState(
-            time=self._time, time_error=self._time_error, reference_height=self._ref,
-            displacements=_frozen_copy(self._u), velocities=_frozen_copy(self._v),
-            accelerations=_frozen_copy(self._a), in_contact=self._contact,
-            contact_force=self._force, wire_height=self._wire, wire_velocity=self._wire_velocity,
-            speed=self._speed)
+        if not self._initialized:
+            self._require_initialized()
+        return _snapshot({           # the state tuples are immutable: shared, not copied
+            "time": self._time, "time_error": self._time_error, "reference_height": self._ref,
+            "roof_preload": self._preload, "in_contact": self._contact,
+            "contact_force": self._force, "wire_height": self._wire,
+            "wire_velocity": self._wire_velocity, "speed": self._speed,
+            "_vectors": (self._u, self._v, self._a)})
 
     def set_state(self, state: PantographState) -> None:
         """Restore a snapshot from `get_state` (of a model with the same number of masses)."""
-        if not isinstance(state, PantographState):
+        if type(state) is not PantographState and not isinstance(state, PantographState):
             raise TypeError(f"state: expected PantographState, got {type(state).__name__}")
-        n = self._params.n_masses
-        for name in ("displacements", "velocities", "accelerations"):
-            if np.shape(getattr(state, name)) != (n,):
-                raise ValueError(f"state.{name}: expected {n} values (one per mass), got shape "
-                                 f"{np.shape(getattr(state, name))}")
+        vectors = state.__dict__.get("_vectors")
+        n = self._n
+        if vectors is not None and len(vectors[0]) == n:
+            u, v, a = vectors                   # tuples of floats made by get_state
+        else:                                   # built by hand, or another model's snapshot
+            u = _vector("displacements", state.displacements, n)
+            v = _vector("velocities", state.velocities, n)
+            a = _vector("accelerations", state.accelerations, n)
         self._time, self._time_error = state.time, state.time_error
-        self._ref = state.reference_height
-        self._u = np.array(state.displacements, dtype=float)
-        self._v = np.array(state.velocities, dtype=float)
-        self._a = np.array(state.accelerations, dtype=float)
+        self._ref, self._preload = state.reference_height, state.roof_preload
+        self._u, self._v, self._a = u, v, a
         self._contact, self._force = state.in_contact, state.contact_force
         self._wire, self._wire_velocity = state.wire_height, state.wire_velocity
         self._speed = state.speed

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 import tomllib
@@ -14,6 +15,7 @@ import scipy.linalg
 from pantograph_fmu import (
     LumpedPantograph,
     PantographParameterError,
+    PantographState,
     list_presets,
     load_params,
     load_preset,
@@ -30,7 +32,11 @@ PERIOD_RTOL = 1e-4
 ENERGY_RTOL = 1e-9
 # Static solves of 2x2 / 3x3 systems: round-off.
 STATIC_RTOL = 1e-12
-# dsa380's roof spring (0.1 N/m) takes k_roof / (k_up + k_roof) ~ 2e-5 of the uplift off the wire.
+# (K^-1)_00 of the free chain by LAPACK: round-off times cond(K), ~1e6 with dsa380's 0.1 N/m roof.
+CONDITIONED_RTOL = 1e-9
+# dsa380's roof spring (0.1 N/m) would take k_roof / (k_up + k_roof) ~ 2e-5 of the uplift off the
+# wire if it were unstrained with the head touching the wire; with the roof preload (model.py,
+# "Static uplift convention") the force is exact, so this bound holds with a wide margin.
 SOFT_ROOF_RTOL = 1e-4
 # After the transient dies out the contact force settles to the statics (decay < e^-9 here).
 SETTLED_RTOL = 1e-6
@@ -56,19 +62,50 @@ def series(*springs: float) -> float:
     return 0.0 if min(springs) == 0.0 else 1.0 / sum(1.0 / k for k in springs)
 
 
-def expected_static_force(params, speed_m_per_s: float) -> float:
-    """Contact force by hand: a load on mass j splits between the springs above and below it."""
-    loads = np.zeros(params.n_masses)
-    loads[-1] += params.static_force_N
+def loads(params, speed_m_per_s: float) -> np.ndarray:
+    """F0 on the lowest mass plus the aerodynamic force on its mass (pantographs.toml)."""
+    out = np.zeros(params.n_masses)
+    out[-1] += params.static_force_N
     if params.aero_mass_index is not None:
-        loads[params.aero_mass_index] += params.aerodynamic_force(speed_m_per_s)
+        out[params.aero_mass_index] += params.aerodynamic_force(speed_m_per_s)
+    return out
+
+
+def uplift(params, speed_m_per_s: float) -> float:
+    """F0 + F_aero: the static contact force at the working height (EN 50206-1, recalled)."""
+    return params.static_force_N + params.aerodynamic_force(speed_m_per_s)
+
+
+def expected_static_force(params, speed_m_per_s: float) -> float:
+    """Contact force by hand with every spring unstrained at the reference (no roof preload): a
+    load on mass j splits between the springs above and below it. Linear in the loads, so a
+    difference of two values is the response to a change of load about any equilibrium."""
     k = params.stiffness_N_per_m
     total = 0.0
-    for j, load in enumerate(loads):
+    for j, load in enumerate(loads(params, speed_m_per_s)):
         up = series(params.contact_stiffness_N_per_m, *k[:j])
         down = series(*k[j:])
         total += load * up / (up + down)
     return total
+
+
+def roof_preload(params, speed_m_per_s: float) -> float:
+    """P = k_roof z_low by hand (model.py, "Static uplift convention"): without its roof spring
+    the chain carries the whole uplift through the contact spring, and each spring above mass i + 1
+    the loads below it, so z_low = uplift / k_s + sum_i (loads below spring i) / k_i."""
+    load = loads(params, speed_m_per_s)
+    k = params.stiffness_N_per_m
+    z_low = uplift(params, speed_m_per_s) / params.contact_stiffness_N_per_m
+    for i in range(params.n_masses - 1):
+        z_low += load[i + 1:].sum() / k[i]
+    return k[-1] * z_low
+
+
+def wire_stiffness(params) -> float:
+    """k_eff = d(contact force)/d(wire height) in statics, from the matrices: the contact spring
+    in series with the chain to the roof, whose compliance at the head is (K^-1)_00."""
+    _, _, stiffness = system_matrices(params)
+    return 1.0 / (1.0 / params.contact_stiffness_N_per_m + np.linalg.inv(stiffness)[0, 0])
 
 
 def zero_crossing_period(t: np.ndarray, q: np.ndarray) -> float:
@@ -100,9 +137,10 @@ def test_free_oscillation_period_matches_eigenfrequency(mode):
     model.initialize(WIRE_HEIGHT_M)
     # Raise the wire by 0.2 mm (the head stays in contact) and hold it: free vibration about the
     # new equilibrium u*; the modal coordinate phi^T M (u - u*) oscillates at exactly omega.
+    # u* carries the roof preload P with F0 (model.py, "Static uplift convention").
     lift = 2e-4
     forces = np.zeros(p.n_masses)
-    forces[-1] = p.static_force_N
+    forces[-1] = p.static_force_N + roof_preload(p, 0.0)
     forces[0] += p.contact_stiffness_N_per_m * lift
     u_eq = np.linalg.solve(stiffness, forces)
     t, q = [], []
@@ -124,10 +162,8 @@ def test_undamped_energy_conserved_over_many_periods(name):
     model = LumpedPantograph(p, max_substep=1e-4)
     model.initialize(WIRE_HEIGHT_M)
     lift = 2e-4
-    forces = np.zeros(p.n_masses)
-    forces[-1] = p.static_force_N
-    if p.aero_mass_index is not None:
-        forces[p.aero_mass_index] += p.aerodynamic_force(0.0)
+    forces = loads(p, 0.0)
+    forces[-1] += roof_preload(p, 0.0)          # the constant roof preload (as F0 does)
     forces[0] += p.contact_stiffness_N_per_m * lift
     u_eq = np.linalg.solve(stiffness, forces)
 
@@ -154,8 +190,15 @@ def test_initial_contact_force_is_the_exact_static_value(name, speed_km_h):
     p = load_preset(name)
     model = LumpedPantograph(p)
     model.initialize(WIRE_HEIGHT_M, speed=speed_km_h * KM_H)
-    expected = expected_static_force(p, speed_km_h * KM_H)
+    # F0 is the contact force at the working height (EN 50206-1, recalled), whatever the roof
+    # spring: F0 + F_aero, where all springs unstrained would give expected_static_force.
+    expected = uplift(p, speed_km_h * KM_H)
     assert model.contact_force == pytest.approx(expected, rel=STATIC_RTOL)
+    # ... because the roof spring is preloaded so as to be unstrained in this equilibrium.
+    preload = roof_preload(p, speed_km_h * KM_H)
+    assert model.roof_preload == pytest.approx(preload, rel=STATIC_RTOL)
+    assert p.stiffness_N_per_m[-1] * model.displacements[-1] == pytest.approx(
+        preload, rel=STATIC_RTOL)
     # The penalty spring holds the head above the wire by f_c / k_s.
     assert model.head_height - WIRE_HEIGHT_M == pytest.approx(
         expected / p.contact_stiffness_N_per_m, rel=STATIC_RTOL)
@@ -181,7 +224,65 @@ def test_contact_force_settles_to_statics_after_speed_change():
     speed = 300.0 * KM_H
     for _ in range(3000):
         model.step(2e-3, WIRE_HEIGHT_M, 0.0, speed)
-    assert model.contact_force == pytest.approx(expected_static_force(p, speed), rel=SETTLED_RTOL)
+    # The preload stays that of the start (speed 0): the force moves from F0 + F_aero(0) by the
+    # share of the aerodynamic change that reaches the wire.
+    expected = uplift(p, 0.0) + expected_static_force(p, speed) - expected_static_force(p, 0.0)
+    assert model.contact_force == pytest.approx(expected, rel=SETTLED_RTOL)
+
+
+def test_series_wire_stiffness_from_matrices_is_the_chain_in_series():
+    for name in ("en50318-2002", "dsa380", "benchmark-3mass"):
+        p = load_preset(name)
+        assert wire_stiffness(p) == pytest.approx(
+            series(p.contact_stiffness_N_per_m, *p.stiffness_N_per_m), rel=CONDITIONED_RTOL)
+
+
+@pytest.mark.parametrize("name, speed_km_h", [("en50318-2002", 0.0), ("benchmark-3mass", 0.0),
+                                              ("benchmark-3mass+aero", 300.0)])
+@pytest.mark.parametrize("dz", [0.05, -0.05])
+def test_wire_held_off_the_initial_height_moves_force_by_series_stiffness(name, speed_km_h, dz):
+    # Away from the working height the roof spring acts with its stiffness: holding the wire dz
+    # higher settles the force at F0 + F_aero - k_eff dz. The wire moves slowly (1 s ramp, no loss
+    # of contact); the statics do not depend on the step, so long steps are used. Slowest decay
+    # 0.76 /s (en50318-2002; 4.0 /s benchmark-3mass): the ~1 N transient left by the ramp is
+    # below 1e-7 N after 30 s.
+    p = load_preset(name.removesuffix("+aero"))
+    if name.endswith("+aero"):
+        p = p.replace(aero_coefficients=(0.00095, 0.0017, -0.2), aero_mass_index=1)
+    speed = speed_km_h * KM_H
+    model = LumpedPantograph(p, max_substep=5e-3)
+    model.initialize(WIRE_HEIGHT_M, speed=speed)
+    dt, ramp = 5e-3, 1.0
+
+    def wire(t):
+        return WIRE_HEIGHT_M + dz * min(t / ramp, 1.0)
+
+    for n in range(int(round(30.0 / dt))):
+        model.step(dt, wire(n * dt), 0.0, speed, wire_height_end=wire((n + 1) * dt))
+        assert model.contact_force > 0.0
+    expected = uplift(p, speed) - wire_stiffness(p) * dz
+    assert model.contact_force == pytest.approx(expected, rel=SETTLED_RTOL)
+    # The change itself, to a tolerance relative to it (SETTLED_RTOL of ~120 N is ~1e-4 N).
+    assert uplift(p, speed) - model.contact_force == pytest.approx(
+        wire_stiffness(p) * dz, rel=1e-4)
+
+
+@pytest.mark.parametrize("name", ["en50318-2002", "benchmark-3mass", "dsa380"])
+@pytest.mark.parametrize("dz", [0.06, -0.02])
+def test_working_height_fixes_where_the_static_force_is_f0(name, dz):
+    """Initialised against a wire dz above its working height, a pantograph starts with the
+    static force it would settle to there: F0 + F_aero - k_eff dz (the same statics as the
+    held-wire test above, without the transient)."""
+    p = load_preset(name)
+    speed = 300.0 * KM_H
+    model = LumpedPantograph(p)
+    model.initialize(WIRE_HEIGHT_M + dz, speed=speed, working_height=WIRE_HEIGHT_M)
+    expected = uplift(p, speed) - wire_stiffness(p) * dz
+    assert model.contact_force == pytest.approx(expected, rel=1e-10)
+    # and it stays there: it is an equilibrium
+    for _ in range(200):
+        model.step(1e-3, WIRE_HEIGHT_M + dz, 0.0, speed)
+    assert model.contact_force == pytest.approx(expected, rel=1e-9)
 
 
 # -- (d) loss of contact -----------------------------------------------------------------------
@@ -209,12 +310,15 @@ def test_wire_running_away_leaves_head_behind_then_recontact():
                                rtol=1e-9)
     first_loss = int(np.argmax(separated))
     assert (forces[first_loss:] > 0.0).any(), "the head should catch up and touch again"
-    # Settled on the raised wire: the statics with the wire 30 mm above the reference.
+    # Settled on the raised wire: the statics with the wire 30 mm above the reference, under F0
+    # and the roof preload P (model.py, "Static uplift convention").
     mass, _, stiffness = contact_matrices(p)
-    loads = np.array([p.contact_stiffness_N_per_m * 0.03, 0.0, p.static_force_N])
-    u = np.linalg.solve(stiffness, loads)
+    raised = np.array([p.contact_stiffness_N_per_m * 0.03, 0.0,
+                       p.static_force_N + roof_preload(p, 0.0)])
+    u = np.linalg.solve(stiffness, raised)
     expected = p.contact_stiffness_N_per_m * (u[0] - 0.03)
     assert forces[-1] == pytest.approx(expected, rel=SETTLED_RTOL)
+    assert forces[-1] == pytest.approx(uplift(p, 0.0) - wire_stiffness(p) * 0.03, rel=SETTLED_RTOL)
 
 
 # -- (e) state ---------------------------------------------------------------------------------
@@ -241,6 +345,76 @@ def test_state_rollback_is_bit_identical():
     model.set_state(state)                      # the same snapshot serves twice
     third = drive(model, 200, 100)
     assert first == second == third             # exact equality, no tolerance
+
+
+def test_state_restores_the_roof_preload_bit_identically():
+    # The preload depends on the speed at initialize (dsa380's aerodynamic force acts on the
+    # upper frame): a snapshot of a model started at 0 km/h, restored into one started at
+    # 300 km/h, must behave as the first one, exactly. So must a snapshot rebuilt field by field
+    # (the public constructor, not get_state).
+    p = load_preset("dsa380")
+    a, b = LumpedPantograph(p), LumpedPantograph(p)
+    a.initialize(WIRE_HEIGHT_M, speed=0.0)
+    b.initialize(WIRE_HEIGHT_M, speed=300.0 * KM_H)
+    assert a.roof_preload != b.roof_preload
+    drive(a, 50, 0)
+    state = a.get_state()
+    b.set_state(state)
+    assert b.roof_preload == a.roof_preload == state.roof_preload
+    rebuilt = PantographState(**{f.name: getattr(state, f.name)
+                                 for f in dataclasses.fields(PantographState)})
+    c = LumpedPantograph(p)
+    c.set_state(rebuilt)
+    assert drive(a, 200, 50) == drive(b, 200, 50) == drive(c, 200, 50)
+
+
+def reference_substeps(p, u, v, a, contact, force, gaps, h):
+    """The Newmark sub-steps written with whole arrays, as in model.py's comment: the model's
+    unrolled float code must round exactly as this does."""
+    mass, damping, stiffness = system_matrices(p)
+    head = np.zeros_like(stiffness)
+    head[0, 0] = p.contact_stiffness_N_per_m
+    k_eff = stiffness + (4.0 / h**2) * mass + (2.0 / h) * damping
+    inv_free, inv_contact = np.linalg.inv(k_eff), np.linalg.inv(k_eff + head)
+    masses = np.diag(mass).copy()
+    for gap in gaps:
+        rhs = force - stiffness @ u + masses * ((4.0 / h) * v + a) + damping @ v
+        for _ in range(2):
+            if contact:
+                shifted = rhs.copy()
+                shifted[0] -= p.contact_stiffness_N_per_m * (u[0] - gap)
+                du = inv_contact @ shifted
+            else:
+                du = inv_free @ rhs
+            penetration = (u[0] + du[0]) - gap
+            if (penetration >= 0.0) == contact:
+                break
+            contact = not contact
+        u, v, a = u + du, (2.0 / h) * du - v, (4.0 / h**2) * (du - h * v) - a
+    return u, v, a, contact
+
+
+@pytest.mark.parametrize("name", ["en50318-2002", "benchmark-3mass"])
+def test_substeps_round_as_the_array_form(name):
+    p = load_preset(name)
+    model = LumpedPantograph(p, max_substep=1e-4)
+    model.initialize(WIRE_HEIGHT_M)
+    force = loads(p, 0.0)
+    force[-1] += model.roof_preload
+    w_prev, contacts = WIRE_HEIGHT_M, set()
+    for n in range(300):                        # a 3 cm wire jump: losses of contact, impacts
+        w = WIRE_HEIGHT_M + (0.03 if 100 <= n < 200 else 0.0) + 1e-3 * math.sin(0.1 * n)
+        s = model.get_state()
+        gaps = [w_prev + (w - w_prev) * (k / 10) - s.reference_height for k in range(1, 11)]
+        u, v, a, contact = reference_substeps(p, s.displacements, s.velocities, s.accelerations,
+                                              s.in_contact, force, gaps, 1e-3 / 10)
+        model.step(1e-3, w_prev, 0.0, 0.0, wire_height_end=w)
+        s = model.get_state()
+        assert (s.displacements.tobytes(), s.velocities.tobytes(), s.accelerations.tobytes(),
+                s.in_contact) == (u.tobytes(), v.tobytes(), a.tobytes(), contact)
+        contacts.add(contact)
+        w_prev = w
+    assert contacts == {True, False}
 
 
 def test_state_is_an_independent_copy():
