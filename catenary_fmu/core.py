@@ -12,6 +12,8 @@ import math
 from dataclasses import dataclass, fields
 from typing import Any, Mapping
 
+import numpy as np
+
 from .catenary import MeshOptions
 from .dynamics import CatenaryDynamics, DynamicsOptions
 from .line import LineDefinitionError, load_line
@@ -95,3 +97,86 @@ def create_catenary(config: Mapping[str, Any] | CatenaryConfig) -> CatenaryDynam
         "config": {f.name: getattr(cfg, f.name) for f in fields(cfg)},
     }
     return dyn
+
+
+class CatenaryStepper:
+    """The catenary as a co-simulation slave sees it, FMI-agnostic: K load slots, each with its
+    position, speed, force and force rate at the start of a step; after each step the wire height
+    and velocity at every slot and a *prediction* of the next step.
+
+    The prediction makes implicit coupling cheap for any master: after a step of length h the
+    stepper has already solved the next step of the same length up to its end forces, so the
+    wire height at each slot's end position is w_next = w_free + G f_end (G[k, j] in m/N, the
+    step's compliance). A master that reads w_free and G can solve the contact with the
+    pantographs (whose trial steps are cheap) and hand over f_end as force + force_rate * h: the
+    catenary step then costs one back-substitution for the following prediction. Any other input
+    (another step length, a position or force that does not match) is stepped exactly as given.
+
+    Call order: `initialize(x, f, speed)` -> repeatedly `do_step(dt, x, speed, f, f_rate)` ->
+    outputs `wire_height`, `wire_velocity`, `w_free`, `G` (valid for a next step of
+    `prediction_step` s); `get_state()` / `set_state()` restore everything including the
+    prediction.
+    """
+
+    def __init__(self, dynamics: CatenaryDynamics, n_slots: int):
+        if n_slots < 1:
+            raise CatenaryConfigError(f"n_slots: expected at least 1, got {n_slots!r}")
+        self.dyn = dynamics
+        self.n = n_slots
+        self.prediction_step = dynamics.options.time_step_s
+        self._pred = None
+        self._pred_key = None
+
+    # -- set-up --------------------------------------------------------------------------------
+    def initialize(self, x, f, speed) -> None:
+        x, f, speed = (np.asarray(a, float).reshape(self.n) for a in (x, f, speed))
+        self._clamp(x)
+        self.dyn.initialize(x, f)
+        self._x, self._speed, self._f = x, speed, f
+        self._outputs()
+
+    # -- stepping ------------------------------------------------------------------------------
+    def do_step(self, dt: float, x, speed, f, f_rate) -> None:
+        x, speed, f, f_rate = (np.asarray(a, float).reshape(self.n)
+                               for a in (x, speed, f, f_rate))
+        x1 = self._clamp(x + speed * dt)
+        f1 = f + f_rate * dt
+        key = self._key(dt, x, x1, f)
+        if self._pred is not None and key == self._pred_key:
+            if not self.dyn.commit(self._pred, f1):
+                self.dyn.step(dt, x, x1, f, f1)  # a dropper changed state: solve it exactly
+        else:
+            self.dyn.step(dt, x, x1, f, f1)
+        self._x, self._speed, self._f = x1, speed, f1
+        self._outputs()
+
+    def _key(self, dt, x0, x1, f0):
+        return (round(dt, 12), x0.tobytes(), x1.tobytes(), f0.tobytes())
+
+    def _clamp(self, x):
+        lo, hi = self.dyn.setup.node_x[0], self.dyn.setup.node_x[-1]
+        return np.clip(x, lo, hi)  # a slot off the line carries no force and sees the end
+
+    def _outputs(self) -> None:
+        d = self.dyn
+        self.wire_height = d.wire_height(self._x)
+        self.wire_velocity = d.wire_velocity(self._x)
+        h = self.prediction_step
+        x1 = self._clamp(self._x + self._speed * h)
+        self._pred = d.predict(h, x1, self._f, self._x)
+        self._pred_key = self._key(h, self._x, x1, self._f)
+        self.w_free = self._pred.w_free.copy()
+        self.G = self._pred.G.copy()
+
+    # -- state ---------------------------------------------------------------------------------
+    def get_state(self):
+        return (self.dyn.get_state(), self._x.copy(), self._speed.copy(), self._f.copy())
+
+    def set_state(self, state) -> None:
+        dyn_state, x, speed, f = state
+        self.dyn.set_state(dyn_state)
+        self._x, self._speed, self._f = x.copy(), speed.copy(), f.copy()
+        self._outputs()
+
+    def support_uplift(self):
+        return self.dyn.support_uplift()

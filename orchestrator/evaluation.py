@@ -23,10 +23,15 @@ def evaluation_section(support_x_m, spans: tuple[int, int]) -> tuple[float, floa
 
 
 def evaluate(ts, spans: tuple[int, int], cutoff_hz: float, speed_m_s: float) -> list[dict]:
-    info = ts.info["catenary"]
     section = evaluation_section(ts.support_x_m, spans)
-    vc = float(dimensionless_speed(speed_m_s, info["contact_wire_tension_N"],
-                                   info["contact_wire_mass_kg_per_m"]))
+    info = ts.info.get("catenary", {})
+    if "contact_wire_tension_N" in info:
+        vc = float(dimensionless_speed(speed_m_s, info["contact_wire_tension_N"],
+                                       info["contact_wire_mass_kg_per_m"]))
+    elif "wave_speed_m_s" in ts.info:
+        vc = speed_m_s / ts.info["wave_speed_m_s"]
+    else:
+        vc = float("nan")
     out = []
     for k in range(ts.x_m.shape[1]):
         stats = contact_force_statistics(ts.time_s, ts.x_m[:, k], ts.contact_force_N[:, k],

@@ -2,6 +2,8 @@
 
 import json
 
+import numpy as np
+
 import pytest
 
 from orchestrator.cli import main
@@ -41,3 +43,27 @@ def test_halving_the_time_step_moves_the_standard_deviation_by_less_than_1_perce
 def test_halving_the_element_length_moves_the_standard_deviation_by_less_than_1_percent(
         reference_std):
     assert _std(0.5, 1e-3) == pytest.approx(reference_std, rel=0.01)
+
+
+def test_two_pantographs_on_one_train():
+    """Two identical pantographs at the same place act on the wire as one pantograph with every
+    mass, stiffness, damping and force doubled (springs in parallel): each carries half of that
+    pantograph's force, step by step. A trailing pantograph 100 m behind runs on the wire the
+    leading one set in motion."""
+    base = dict(catenary={"line": "en50318-2002", "element_length_m": 1.0},
+                speed_m_s=300 / 3.6, start_m=230.0, end_m=230.0 + 0.8 * 300 / 3.6,
+                time_step_s=1e-3)
+    pan = {"preset": "en50318-2002"}
+    double = {"preset": "en50318-2002", "masses_kg": [14.4, 30.0],
+              "stiffness_N_per_m": [8400.0, 100.0], "damping_Ns_per_m": [20.0, 180.0],
+              "static_force_N": 240.0, "contact_stiffness_N_per_m": 1.0e5}
+    pair = run_direct(DirectRunConfig(pantographs=(PantographSlot(pan), PantographSlot(pan)),
+                                      **base))
+    one = run_direct(DirectRunConfig(pantographs=(PantographSlot(double),), **base))
+    np.testing.assert_allclose(pair.contact_force_N[:, 0], pair.contact_force_N[:, 1], atol=1e-9)
+    np.testing.assert_allclose(pair.contact_force_N[:, 0], 0.5 * one.contact_force_N[:, 0],
+                               atol=1e-5)
+    train = run_direct(DirectRunConfig(
+        pantographs=(PantographSlot(pan), PantographSlot(pan, offset_m=100.0)), **base))
+    np.testing.assert_allclose(train.x_m[:, 0] - train.x_m[:, 1], 100.0)
+    assert np.all(np.isfinite(train.contact_force_N)) and train.contact_force_N[:, 1].std() > 5.0

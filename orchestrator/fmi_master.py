@@ -1,0 +1,209 @@
+"""Co-simulation of Catenary.fmu and pantograph FMUs through fmpy: the predicted-implicit master.
+
+Per macro step h (equal to the catenary's prediction step):
+1. read from the catenary the wire height and velocity at every pantograph and its prediction of
+   the step, w_end = w_free + G f_end (outputs `pantograph_k.wire_height_free`,
+   `pantograph_k.compliance_j`);
+2. find the pantographs' end-of-step contact forces from f = P(w_free + G f) with trial steps of
+   the pantographs (state saved and restored; Newton with secant slopes, as the direct driver);
+   the last trial, at the converged force, is kept;
+3. step the catenary with the start force and the rate (f_end - f) / h, so that it takes exactly
+   the predicted step (one back-substitution inside the FMU).
+This is the direct driver's monolithic coupling carried through FMI: both give the same answer.
+
+Time is an integer step count times h. Call order: `FmuRun(config)` -> `run(progress)` ->
+`TimeSeries` (the direct driver's record type); on an FMU error a `CouplingError` carries the
+time series recorded so far.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from .direct import CouplingError, TimeSeries
+from .fmi_slave import FmuSlave, SlaveError
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class FmuPantograph:
+    fmu: Path
+    parameters: Mapping[str, Any] = field(default_factory=dict)
+    offset_m: float = 0.0
+
+
+@dataclass(frozen=True)
+class FmuRunConfig:
+    catenary_fmu: Path
+    catenary_parameters: Mapping[str, Any]
+    pantographs: tuple[FmuPantograph, ...]
+    speed_m_s: float
+    start_m: float
+    end_m: float
+    time_step_s: float = 1e-3
+
+
+class FmuRun:
+    def __init__(self, config: FmuRunConfig):
+        self.config = config
+        self.cat = FmuSlave(config.catenary_fmu, "catenary")
+        self.pans = [FmuSlave(p.fmu, f"pantograph_{k + 1}")
+                     for k, p in enumerate(config.pantographs)]
+        for p in self.pans:
+            if not p.can_get_set_state:
+                raise SlaveError(f"{p.path}: the predicted-implicit master needs "
+                                 "canGetAndSetFMUstate for trial steps", p.name)
+        self.offsets = np.array([p.offset_m for p in config.pantographs], float)
+        P = len(self.pans)
+        self.slots = [f"pantograph_{k + 1}" for k in range(P)]
+        self.n_supports = 0
+
+    def positions(self, step: int) -> np.ndarray:
+        c = self.config
+        return c.start_m + c.speed_m_s * (step * c.time_step_s) - self.offsets
+
+    # -- start ----------------------------------------------------------------------------------
+    def _catenary_inputs(self, x, f, rate):
+        names, values = [], []
+        for k, s in enumerate(self.slots):
+            names += [f"{s}.x", f"{s}.speed", f"{s}.force", f"{s}.force_rate"]
+            values += [x[k], self.config.speed_m_s, f[k], rate[k]]
+        return names, values
+
+    def _start(self):
+        """Static start: catenary statics under the pantographs' forces and pantographs in
+        equilibrium on that wire, by one fixed-point pass (the catenary's compliance times the
+        pantograph's static stiffness is ~0.03, so one pass leaves < 0.1 N)."""
+        c, P = self.config, len(self.pans)
+        x = self.positions(0)
+        f = np.zeros(P)
+        cat_params = dict(c.catenary_parameters)
+        cat_params.setdefault("time_step", c.time_step_s)
+        for attempt in range(2):
+            if attempt:
+                self.cat.reset()
+            self.cat.set_parameters(cat_params)
+            names, values = self._catenary_inputs(x, f, np.zeros(P))
+            self.cat.initialize(0.0, dict(zip(names, values)))
+            w = np.array(self.cat.get_real([f"{s}.wire_height" for s in self.slots]))
+            height = self.cat.get_real(["nominal_contact_wire_height"])[0] \
+                if "nominal_contact_wire_height" in self.cat.variables else None
+            for k, p in enumerate(self.pans):
+                if attempt:
+                    p.reset()
+                params = dict(c.pantographs[k].parameters)
+                if height is not None and "working_height" in p.variables:
+                    params.setdefault("working_height", height)
+                p.set_parameters(params)
+                p.initialize(0.0, {"wire_height": w[k], "wire_velocity": 0.0,
+                                   "speed": c.speed_m_s, "wire_height_rate": 0.0})
+            f = np.array([p.get_real(["contact_force"])[0] for p in self.pans])
+        return x, f
+
+    # -- run ------------------------------------------------------------------------------------
+    def run(self, progress: Callable[[float], None] | None = None) -> TimeSeries:
+        c = self.config
+        dt, v = c.time_step_s, c.speed_m_s
+        n_steps = int(round((c.end_m - c.start_m) / (v * dt)))
+        P = len(self.pans)
+        x, f = self._start()
+        self.n_supports = int(self.cat.get_integer(["n_supports"])[0])
+        sup_x = np.array(self.cat.get_real([f"support_{j + 1}.x"
+                                            for j in range(self.n_supports)]))
+        out_names = ([f"{s}.wire_height" for s in self.slots]
+                     + [f"{s}.wire_velocity" for s in self.slots]
+                     + [f"{s}.wire_height_free" for s in self.slots]
+                     + [f"{s}.compliance_{j + 1}" for s in self.slots for j in range(P)]
+                     + [f"support_{j + 1}.uplift" for j in range(self.n_supports)])
+        T = n_steps + 1
+        ts = TimeSeries(time_s=np.arange(T) * dt, x_m=np.zeros((T, P)),
+                        contact_force_N=np.zeros((T, P)), head_height_m=np.zeros((T, P)),
+                        wire_height_m=np.zeros((T, P)),
+                        support_uplift_m=np.zeros((T, self.n_supports)), support_x_m=sup_x,
+                        info={"time_step_s": dt, "speed_m_s": v, "master": "predicted-implicit"})
+        vals = np.array(self.cat.get_real(out_names))
+        self._record(ts, 0, x, f, vals)
+        slope = np.zeros(P)
+        t0 = time.perf_counter()
+        next_report = 0.0
+        for i in range(1, T):
+            t = (i - 1) * dt
+            x1 = self.positions(i)
+            try:
+                f1, slope = self._solve_contact(t, dt, vals, f, slope, v)
+                names, values = self._catenary_inputs(x, f, (f1 - f) / dt)
+                self.cat.set_real(names, values)
+                self.cat.do_step(t, dt)
+                vals = np.array(self.cat.get_real(out_names))
+                if not np.all(np.isfinite(vals)) or not np.all(np.isfinite(f1)):
+                    raise SlaveError(f"non-finite output at t = {i * dt:.4f} s", "catenary",
+                                     self.cat.last_log_lines())
+            except (SlaveError, np.linalg.LinAlgError) as exc:
+                raise CouplingError(f"t = {i * dt:.4f} s: {exc}", ts.truncated(i)) from exc
+            x, f = x1, f1
+            self._record(ts, i, x, f, vals)
+            if progress is not None and i / T >= next_report:
+                progress(i / T)
+                next_report += 0.02
+        ts.info["wall_time_s"] = time.perf_counter() - t0
+        if progress is not None:
+            progress(1.0)
+        return ts
+
+    def _record(self, ts, i, x, f, vals):
+        P = len(self.pans)
+        ts.x_m[i] = x
+        ts.contact_force_N[i] = f
+        ts.wire_height_m[i] = vals[:P]
+        ts.head_height_m[i] = [p.get_real(["head_height"])[0] for p in self.pans]
+        ts.support_uplift_m[i] = vals[3 * P + P * P:]
+
+    def _solve_contact(self, t, dt, vals, f0, slope, v):
+        P = len(self.pans)
+        w0, wv0, w_free = vals[:P], vals[P:2 * P], vals[2 * P:3 * P]
+        G = vals[3 * P:3 * P + P * P].reshape(P, P)
+        saved = [p.get_state() for p in self.pans]
+        f = f0.copy()
+        try:
+            for it in range(20):
+                w1 = w_free + G @ f
+                trial = np.empty(P)
+                for k, p in enumerate(self.pans):
+                    if it:
+                        p.set_state(saved[k])
+                    p.set_real(["wire_height", "wire_velocity", "speed", "wire_height_rate"],
+                               [w0[k], wv0[k], v, (w1[k] - w0[k]) / dt])
+                    p.do_step(t, dt)
+                    trial[k] = p.get_real(["contact_force"])[0]
+                r = f - trial
+                if np.max(np.abs(r)) < 1e-7 * max(1.0, np.max(np.abs(trial))):
+                    return trial, slope
+                if it > 0:
+                    dw = w1 - w_prev
+                    ok = np.abs(dw) > 1e-14
+                    slope = np.where(ok, (trial - trial_prev) / np.where(ok, dw, 1.0), slope)
+                w_prev, trial_prev = w1, trial
+                f = f - np.linalg.solve(np.eye(P) - slope[:, None] * G, r)
+            raise SlaveError(f"contact force did not converge at t = {t:.4f} s", "pantograph")
+        finally:
+            for k, p in enumerate(self.pans):
+                p.free_state(saved[k])
+
+    def close(self):
+        for s in [self.cat, *self.pans]:
+            s.terminate()
+
+
+def run_fmus(config: FmuRunConfig, progress=None) -> TimeSeries:
+    run = FmuRun(config)
+    try:
+        return run.run(progress)
+    finally:
+        run.close()
