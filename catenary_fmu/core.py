@@ -133,6 +133,7 @@ class CatenaryStepper:
         self._clamp(x)
         self.dyn.initialize(x, f)
         self._x, self._speed, self._f = x, speed, f
+        self._rate = np.zeros(self.n)
         self._outputs()
 
     # -- stepping ------------------------------------------------------------------------------
@@ -147,7 +148,7 @@ class CatenaryStepper:
                 self.dyn.step(dt, x, x1, f, f1)  # a dropper changed state: solve it exactly
         else:
             self.dyn.step(dt, x, x1, f, f1)
-        self._x, self._speed, self._f = x1, speed, f1
+        self._x, self._speed, self._f, self._rate = x1, speed, f1, f_rate
         self._outputs()
 
     def _key(self, dt, x0, x1, f0):
@@ -163,19 +164,27 @@ class CatenaryStepper:
         self.wire_velocity = d.wire_velocity(self._x)
         h = self.prediction_step
         x1 = self._clamp(self._x + self._speed * h)
-        self._pred = d.predict(h, x1, self._f, self._x)
+        # predict with the droppers' states that the likely end forces (the force extrapolated
+        # with its last rate) will leave, so that a master's step seldom changes them
+        f_likely = self._f + self._rate * h
+        tries = d.options.max_active_set_iterations
+        for k in range(tries):
+            self._pred = d.predict(h, x1, self._f, self._x)
+            if k == tries - 1 or d.refine(self._pred, f_likely):
+                break
         self._pred_key = self._key(h, self._x, x1, self._f)
         self.w_free = self._pred.w_free.copy()
         self.G = self._pred.G.copy()
 
     # -- state ---------------------------------------------------------------------------------
     def get_state(self):
-        return (self.dyn.get_state(), self._x.copy(), self._speed.copy(), self._f.copy())
+        return (self.dyn.get_state(), self._x.copy(), self._speed.copy(), self._f.copy(),
+                self._rate.copy())
 
     def set_state(self, state) -> None:
-        dyn_state, x, speed, f = state
+        dyn_state, x, speed, f, rate = state
         self.dyn.set_state(dyn_state)
-        self._x, self._speed, self._f = x.copy(), speed.copy(), f.copy()
+        self._x, self._speed, self._f, self._rate = x.copy(), speed.copy(), f.copy(), rate.copy()
         self._outputs()
 
     def support_uplift(self):

@@ -412,21 +412,37 @@ class CatenaryDynamics:
         was, with an updated guess of the slack droppers) when the step changed a dropper's
         state: predict again. force=True takes the step whatever the droppers did (the last
         active-set iteration)."""
-        st, u_hat, v_hat, a0, Za, x1 = pred._parts
+        st = pred._parts[0]
         if st is not self._state:
             raise DynamicsError("commit() of a prediction made from another state")
         f1 = np.atleast_1d(np.asarray(f1, float))
-        a1 = a0 + Za @ f1
-        dt, b, g = pred.dt, self.nb, self.gamma
-        u1 = u_hat + b * dt * dt * a1
-        v1 = v_hat + g * dt * a1
-        slack = self.N0 + self.k_d * self._bt(u1) < 0.0
+        u1, v1, a1, slack = self._end_state(pred, f1)
+        x1, dt = pred._parts[5], pred.dt
         if not force and not np.array_equal(slack, st.slack):
             self._state = CatenaryState(time=st.time, u=st.u, v=st.v, a=st.a, slack=slack)
             return False
         self._state = CatenaryState(time=st.time + dt, u=u1, v=v1, a=a1, slack=slack)
         self._last = (x1, f1)
         return True
+
+    def refine(self, pred: Prediction, f1) -> bool:
+        """Check a prediction against likely end forces f1 without stepping: True if the droppers
+        would keep the states the prediction assumed; else False, with the guess updated (predict
+        again). Lets a master see a prediction whose slack droppers already fit its step."""
+        st = pred._parts[0]
+        _, _, _, slack = self._end_state(pred, np.atleast_1d(np.asarray(f1, float)))
+        if np.array_equal(slack, st.slack):
+            return True
+        self._state = CatenaryState(time=st.time, u=st.u, v=st.v, a=st.a, slack=slack)
+        return False
+
+    def _end_state(self, pred: Prediction, f1: np.ndarray):
+        _, u_hat, v_hat, a0, Za, _ = pred._parts
+        a1 = a0 + Za @ f1
+        dt, b, g = pred.dt, self.nb, self.gamma
+        u1 = u_hat + b * dt * dt * a1
+        v1 = v_hat + g * dt * a1
+        return u1, v1, a1, self.N0 + self.k_d * self._bt(u1) < 0.0
 
     # --- helpers -------------------------------------------------------------------------------
     def _bt(self, y: np.ndarray, idx=None) -> np.ndarray:

@@ -412,6 +412,54 @@ class LumpedPantograph:
         self._time = t
         self._wire, self._wire_velocity, self._speed = w1, wv1, v
 
+    def step_against(self, dt: float, wire_height: float, wire_velocity: float, speed: float,
+                     wire_height_free: float, compliance: float) -> float:
+        """Advance by `dt` against a wire whose end-of-step height answers this pantograph's own
+        end-of-step force: w_end = wire_height_free + compliance * f_end (a catenary's prediction
+        of the step, `compliance` in m/N). The wire height is ramped from `wire_height` to
+        w_end and the contact is solved implicitly with it (monolithic coupling, no splitting
+        error); returns w_end. Newton on f with the slope dP/dw of the last call (exact when
+        the contact state does not change, so usually two trial steps); trial steps are rolled
+        back internally.
+        """
+        g = float(compliance)
+        if not (math.isfinite(g) and g >= 0.0):
+            raise ValueError(f"compliance: expected a wire compliance >= 0 m/N, got {compliance!r}")
+        w_free = float(wire_height_free)
+        saved = self.get_state()
+        # h(f) = P(w_free + g f) - f is strictly decreasing (P falls as the wire rises): one root,
+        # kept in a bracket [lo, hi]; Newton steps with the secant slope, bisection when a step
+        # leaves the bracket (the contact switch makes P piecewise linear).
+        lo, hi = 0.0, math.inf
+        f = max(self._force, 0.0)
+        slope = getattr(self, "_coupling_slope", 0.0)
+        w_prev = p_prev = None
+        for it in range(40):
+            w_end = w_free + g * f
+            if it:
+                self.set_state(saved)
+            self.step(dt, wire_height, wire_velocity, speed, wire_height_end=w_end)
+            p = self._force
+            r = p - f
+            if abs(r) <= 1e-9 * max(1.0, abs(p)) or g == 0.0:
+                self._coupling_slope = slope
+                return w_end
+            if r > 0:
+                lo = max(lo, f)
+            else:
+                hi = min(hi, f)
+            if w_prev is not None and abs(w_end - w_prev) > 1e-15:
+                slope = (p - p_prev) / (w_end - w_prev)
+            w_prev, p_prev = w_end, p
+            f_new = f + r / (1.0 - slope * g)
+            if not lo < f_new < hi:
+                f_new = 0.5 * (lo + hi) if math.isfinite(hi) else max(2.0 * f, f + abs(r))
+            f = f_new
+        self._coupling_slope = slope
+        logger.warning("pantograph: implicit contact with the wire did not converge in 40 trial "
+                       "steps (residual %.3e N)", r)
+        return w_end
+
     @staticmethod
     def _checked_step_inputs(dt, wire_height, wire_velocity, speed, wire_height_end,
                              wire_velocity_end) -> tuple[float, float, float, float, float]:

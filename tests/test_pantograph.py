@@ -570,3 +570,22 @@ def test_presets_match_reference_data():
     assert p.static_force_N == en50318["open_values"]["uplift_force_N"]
     assert p.contact_stiffness_N_per_m == en50318["open_values"]["contact_stiffness_N_per_m"]
     assert load_preset("dsa380").aero_coefficients == (0.00095, 0.0017, -0.2)
+
+
+def test_step_against_a_compliant_wire_solves_the_contact_implicitly():
+    """Against a wire that answers w_end = w_free + g f_end (a catenary's step prediction) the
+    pantograph settles to the static solution of the two springs in series:
+    f = (F0 - k_eff (w_free - h_w)) / (1 + k_eff g); and each step's end force and end height
+    satisfy the wire's law exactly."""
+    p = load_preset("en50318-2002")
+    model = LumpedPantograph(p, max_substep=1e-3)
+    model.initialize(WIRE_HEIGHT_M, speed=0.0)
+    g, w_free = 4.0e-4, WIRE_HEIGHT_M + 0.01
+    w = WIRE_HEIGHT_M
+    for _ in range(20000):
+        w_end = model.step_against(1e-3, w, 0.0, 0.0, w_free, g)
+        assert w_end == pytest.approx(w_free + g * model.contact_force, abs=1e-9)
+        w = w_end
+    k_eff = wire_stiffness(p)
+    expected = (uplift(p, 0.0) - k_eff * 0.01) / (1 + k_eff * g)
+    assert model.contact_force == pytest.approx(expected, rel=1e-6)

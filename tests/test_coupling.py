@@ -1,0 +1,55 @@
+"""The co-simulation view of the cores: the catenary's step prediction and the pantograph's
+implicit contact against it reproduce the direct driver's monolithic coupling."""
+
+import numpy as np
+import pytest
+
+from catenary_fmu.core import CatenaryStepper, create_catenary
+from orchestrator.direct import DirectRun, DirectRunConfig, PantographSlot
+from pantograph_fmu.core import create_pantograph
+
+V = 300 / 3.6
+DT = 1e-3
+
+
+def test_predicted_implicit_stepping_equals_the_direct_driver():
+    """What the FMU master does (catenary predicts w_end = w_free + g f_end; the pantograph
+    solves its contact against that; the catenary takes the step with f_end as a force rate)
+    gives the direct driver's forces to round-off."""
+    cfg = DirectRunConfig(catenary={"line": "en50318-2002", "element_length_m": 1.0},
+                          pantographs=(PantographSlot({"preset": "en50318-2002"}),),
+                          speed_m_s=V, start_m=30.0, end_m=30.0 + V * 0.6, time_step_s=DT)
+    run = DirectRun(cfg)
+    ref = run.run()
+
+    stepper = CatenaryStepper(create_catenary({"line": "en50318-2002", "element_length_m": 1.0,
+                                               "time_step_s": DT}), 1)
+    pan = create_pantograph({"preset": "en50318-2002"})
+    x = np.array([30.0])
+    # the same static start as the direct driver
+    f = ref.contact_force_N[0].copy()
+    stepper.initialize(x, f, [V])
+    pan.initialize(float(stepper.wire_height[0]), V,
+                   working_height=stepper.dyn.info["contact_wire_height_m"])
+    assert pan.contact_force == pytest.approx(f[0], abs=1e-6)
+    forces = [pan.contact_force]
+    for i in range(1, ref.time_s.size):
+        pan.step_against(DT, float(stepper.wire_height[0]), float(stepper.wire_velocity[0]), V,
+                         float(stepper.w_free[0]), float(stepper.G[0, 0]))
+        f1 = np.array([pan.contact_force])
+        stepper.do_step(DT, x, [V], f, (f1 - f) / DT)
+        x, f = x + V * DT, f1
+        forces.append(f1[0])
+    np.testing.assert_allclose(forces, ref.contact_force_N[:, 0], atol=1e-5)
+
+
+def test_stepper_state_restores_the_prediction():
+    stepper = CatenaryStepper(create_catenary({"line": "en50318-2002", "element_length_m": 2.0}), 2)
+    stepper.initialize([30.0, 10.0], [120.0, 110.0], [V, V])
+    stepper.do_step(DT, [30.0, 10.0], [V, V], [120.0, 110.0], [1000.0, -500.0])
+    saved = stepper.get_state()
+    w_free, G = stepper.w_free.copy(), stepper.G.copy()
+    stepper.do_step(DT, [30.0 + V * DT, 10.0 + V * DT], [V, V], [121.0, 109.5], [0.0, 0.0])
+    stepper.set_state(saved)
+    assert np.array_equal(stepper.w_free, w_free) and np.array_equal(stepper.G, G)
+    assert G[0, 0] > 0 and abs(G[0, 1]) < 1e-3 * G[0, 0]  # 20 m apart: barely coupled in 1 ms
