@@ -63,10 +63,38 @@ class TimeSeries:
     support_x_m: np.ndarray  # (S,)
     info: dict = field(default_factory=dict)
 
+    @classmethod
+    def allocate(cls, n_samples: int, n_pantographs: int, support_x_m, time_step_s: float,
+                 info: dict) -> "TimeSeries":
+        """Zeroed arrays for a run of n_samples (start included), time = index * step."""
+        T, P = n_samples, n_pantographs
+        support_x_m = np.asarray(support_x_m, float)
+        return cls(time_s=np.arange(T) * time_step_s, x_m=np.zeros((T, P)),
+                   contact_force_N=np.zeros((T, P)), head_height_m=np.zeros((T, P)),
+                   wire_height_m=np.zeros((T, P)),
+                   support_uplift_m=np.zeros((T, support_x_m.size)), support_x_m=support_x_m,
+                   info=info)
+
     def truncated(self, n: int) -> "TimeSeries":
         return TimeSeries(self.time_s[:n], self.x_m[:n], self.contact_force_N[:n],
                           self.head_height_m[:n], self.wire_height_m[:n],
                           self.support_uplift_m[:n], self.support_x_m, dict(self.info))
+
+
+class Progress:
+    """Calls `callback(fraction)` every 2 % of `total` steps and once at the end."""
+
+    def __init__(self, callback: Callable[[float], None] | None, total: int):
+        self.callback, self.total, self.next = callback, total, 0.0
+
+    def __call__(self, i: int) -> None:
+        if self.callback is not None and i / self.total >= self.next:
+            self.callback(i / self.total)
+            self.next += 0.02
+
+    def done(self) -> None:
+        if self.callback is not None:
+            self.callback(1.0)
 
 
 class DirectRun:
@@ -116,16 +144,13 @@ class DirectRun:
         f = np.array([p.contact_force for p in pans])
         support_x = np.asarray(cat.info["support_x_m"], float)
         T = n_steps + 1
-        out = TimeSeries(time_s=np.arange(T) * dt, x_m=np.zeros((T, P)),
-                         contact_force_N=np.zeros((T, P)), head_height_m=np.zeros((T, P)),
-                         wire_height_m=np.zeros((T, P)),
-                         support_uplift_m=np.zeros((T, support_x.size)), support_x_m=support_x,
-                         info={"catenary": cat.info, "time_step_s": dt, "speed_m_s": v})
+        out = TimeSeries.allocate(T, P, support_x, dt, {"catenary": cat.info, "time_step_s": dt,
+                                                        "speed_m_s": v})
         self._record(out, 0, x, f, w)
         wv = cat.wire_velocity(x)
         slope = np.zeros(P)  # dP/dw of each pantograph's step, reused as Newton's first guess
         t0 = time.perf_counter()
-        next_report = 0.0
+        report = Progress(progress, T)
         for i in range(1, T):
             x1 = self.positions(i)
             try:
@@ -135,12 +160,9 @@ class DirectRun:
                                     f"failed: {exc}", out.truncated(i)) from exc
             x, w, wv = x1, w1, wv1
             self._record(out, i, x, f, w)
-            if progress is not None and i / T >= next_report:
-                progress(i / T)
-                next_report += 0.02
+            report(i)
         out.info["wall_time_s"] = time.perf_counter() - t0
-        if progress is not None:
-            progress(1.0)
+        report.done()
         return out
 
     def _record(self, out, i, x, f, w):
