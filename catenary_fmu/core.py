@@ -130,8 +130,9 @@ class CatenaryStepper:
     # -- set-up --------------------------------------------------------------------------------
     def initialize(self, x, f, speed) -> None:
         x, f, speed = (np.asarray(a, float).reshape(self.n) for a in (x, f, speed))
-        self._clamp(x)
+        x = self._clamp(x)
         self.dyn.initialize(x, f)
+        self._active = f != 0.0  # slots that have carried a force (the others cost no solve)
         self._x, self._speed, self._f = x, speed, f
         self._rate = np.zeros(self.n)
         self._outputs()
@@ -142,8 +143,11 @@ class CatenaryStepper:
                                for a in (x, speed, f, f_rate))
         x1 = self._clamp(x + speed * dt)
         f1 = f + f_rate * dt
-        key = self._key(dt, x, x1, f)
-        if self._pred is not None and key == self._pred_key:
+        new = ~self._active & ((f != 0.0) | (f1 != 0.0))
+        if new.any():  # a slot starts carrying force: the prediction did not include it
+            self._active |= new
+            self.dyn.step(dt, x, x1, f, f1)
+        elif self._pred is not None and self._matches(dt, x, x1, f):
             if not self.dyn.commit(self._pred, f1):
                 self.dyn.step(dt, x, x1, f, f1)  # a dropper changed state: solve it exactly
         else:
@@ -151,8 +155,14 @@ class CatenaryStepper:
         self._x, self._speed, self._f, self._rate = x1, speed, f1, f_rate
         self._outputs()
 
-    def _key(self, dt, x0, x1, f0):
-        return (round(dt, 12), x0.tobytes(), x1.tobytes(), f0.tobytes())
+    def _matches(self, dt, x0, x1, f0) -> bool:
+        """Whether a step is the predicted one (same length, positions within 1 nm, start
+        forces within 1e-9 N: a master's own arithmetic for x and f need not be bit-equal)."""
+        p = self._pred_key
+        if p is None or abs(dt - p[0]) > 1e-12 * dt:
+            return False
+        return max(np.max(np.abs(x0 - p[1])), np.max(np.abs(x1 - p[2])),
+                   np.max(np.abs(f0 - p[3]))) <= 1e-9
 
     def _clamp(self, x):
         lo, hi = self.dyn.setup.node_x[0], self.dyn.setup.node_x[-1]
@@ -169,22 +179,23 @@ class CatenaryStepper:
         f_likely = self._f + self._rate * h
         tries = d.options.max_active_set_iterations
         for k in range(tries):
-            self._pred = d.predict(h, x1, self._f, self._x)
+            self._pred = d.predict(h, x1, self._f, self._x, loaded=self._active)
             if k == tries - 1 or d.refine(self._pred, f_likely):
                 break
-        self._pred_key = self._key(h, self._x, x1, self._f)
+        self._pred_key = (h, self._x.copy(), x1.copy(), self._f.copy())
         self.w_free = self._pred.w_free.copy()
         self.G = self._pred.G.copy()
 
     # -- state ---------------------------------------------------------------------------------
     def get_state(self):
         return (self.dyn.get_state(), self._x.copy(), self._speed.copy(), self._f.copy(),
-                self._rate.copy())
+                self._rate.copy(), self._active.copy())
 
     def set_state(self, state) -> None:
-        dyn_state, x, speed, f, rate = state
+        dyn_state, x, speed, f, rate, active = state
         self.dyn.set_state(dyn_state)
         self._x, self._speed, self._f, self._rate = x.copy(), speed.copy(), f.copy(), rate.copy()
+        self._active = np.asarray(active, bool).copy()
         self._outputs()
 
     def support_uplift(self):

@@ -358,9 +358,11 @@ class CatenaryDynamics:
                 if self.commit(self.predict(h, xb, fa, xa), fb, force=k == tries - 1):
                     break
 
-    def predict(self, dt: float, x1, f0, x0=None) -> Prediction:
+    def predict(self, dt: float, x1, f0, x0=None, loaded=None) -> Prediction:
         """One integration step's response to its end forces, with the loads going from x0 (the
-        last positions if None) with forces f0 to x1 with forces f1 still unknown."""
+        last positions if None) with forces f0 to x1 with forces f1 still unknown. `loaded`
+        (bool per load, default all) marks the loads that may carry an end force: the others
+        get no compliance column (saves a solve each) and must end the step with zero force."""
         if not (dt > 0 and math.isfinite(dt)):
             raise DynamicsError(f"step: expected a positive step length, got {dt!r}")
         st = self._require()
@@ -384,13 +386,16 @@ class CatenaryDynamics:
         if slack.any():
             idx = np.nonzero(slack)[0]
             rhs += self._b(idx, self.N0[idx] + self.k_d[idx] * self._bt(u_c, idx))
-        cols = np.empty((self.n_dofs, 1 + x1.size), order="F")
+        loaded = np.ones(x1.size, bool) if loaded is None else np.asarray(loaded, bool)
+        cols = np.empty((self.n_dofs, 1 + int(loaded.sum())), order="F")
         cols[:, 0] = rhs
-        for k, xk in enumerate(x1):
+        for k, xk in enumerate(x1[loaded]):
             cols[:, k + 1] = self.load_vector([xk], [1.0 - af])
         Y = op.lu.solve(cols)
         Y = self._woodbury(Y, op.Z, op.BtZ, op.d_slack, slack)
-        a0, Za = Y[:, 0], Y[:, 1:]
+        a0 = Y[:, 0]
+        Za = np.zeros((self.n_dofs, x1.size))
+        Za[:, loaded] = Y[:, 1:]
         e, coef = self._locate(x1)
         idx = self._cw_red[e]
 
@@ -403,9 +408,12 @@ class CatenaryDynamics:
         static = np.einsum("pa,pa->p", coef, self.setup.q[self._cw_full[e]])
         u_free = u_hat + b * dt * dt * a0
         v_free = v_hat + g * dt * a0
+        # the droppers' elongations at the step end, as an affine map of f1 (cheap slack checks)
+        bt_free = self._bt(u_free)
+        bt_Za = b * dt * dt * self._bt(Za)
         return Prediction(dt=dt, x1=x1, w_free=static + at(u_free), v_free=at(v_free),
                           G=b * dt * dt * at(Za), H=g * dt * at(Za),
-                          _parts=(st, u_hat, v_hat, a0, Za, x1))
+                          _parts=(st, u_hat, v_hat, a0, Za, x1, bt_free, bt_Za))
 
     def commit(self, pred: Prediction, f1, force: bool = False) -> bool:
         """Take the predicted step with end forces f1. Returns False (and leaves the state as it
@@ -416,11 +424,12 @@ class CatenaryDynamics:
         if st is not self._state:
             raise DynamicsError("commit() of a prediction made from another state")
         f1 = np.atleast_1d(np.asarray(f1, float))
-        u1, v1, a1, slack = self._end_state(pred, f1)
+        slack = self._slack_after(pred, f1)
         x1, dt = pred._parts[5], pred.dt
         if not force and not np.array_equal(slack, st.slack):
             self._state = CatenaryState(time=st.time, u=st.u, v=st.v, a=st.a, slack=slack)
             return False
+        u1, v1, a1, _ = self._end_state(pred, f1)
         self._state = CatenaryState(time=st.time + dt, u=u1, v=v1, a=a1, slack=slack)
         self._last = (x1, f1)
         return True
@@ -430,19 +439,24 @@ class CatenaryDynamics:
         would keep the states the prediction assumed; else False, with the guess updated (predict
         again). Lets a master see a prediction whose slack droppers already fit its step."""
         st = pred._parts[0]
-        _, _, _, slack = self._end_state(pred, np.atleast_1d(np.asarray(f1, float)))
+        slack = self._slack_after(pred, np.atleast_1d(np.asarray(f1, float)))
         if np.array_equal(slack, st.slack):
             return True
         self._state = CatenaryState(time=st.time, u=st.u, v=st.v, a=st.a, slack=slack)
         return False
 
+    def _slack_after(self, pred: Prediction, f1: np.ndarray) -> np.ndarray:
+        """Which droppers a step with end forces f1 leaves slack."""
+        bt_free, bt_Za = pred._parts[6], pred._parts[7]
+        return self.N0 + self.k_d * (bt_free + bt_Za @ f1) < 0.0
+
     def _end_state(self, pred: Prediction, f1: np.ndarray):
-        _, u_hat, v_hat, a0, Za, _ = pred._parts
+        _, u_hat, v_hat, a0, Za = pred._parts[:5]
         a1 = a0 + Za @ f1
         dt, b, g = pred.dt, self.nb, self.gamma
         u1 = u_hat + b * dt * dt * a1
         v1 = v_hat + g * dt * a1
-        return u1, v1, a1, self.N0 + self.k_d * self._bt(u1) < 0.0
+        return u1, v1, a1, self._slack_after(pred, f1)
 
     # --- helpers -------------------------------------------------------------------------------
     def _bt(self, y: np.ndarray, idx=None) -> np.ndarray:

@@ -194,12 +194,12 @@ class LineDefinition:
 
 
 def preset_names() -> list[str]:
-    folder = resources.files("catenary_fmu") / "presets"
+    folder = resources.files(__package__) / "presets"
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
 def preset_path(name: str) -> Path:
-    return Path(str(resources.files("catenary_fmu") / "presets" / f"{name}.toml"))
+    return Path(str(resources.files(__package__) / "presets" / f"{name}.toml"))
 
 
 def load_line(name_or_path: str | Path) -> LineDefinition:

@@ -17,6 +17,9 @@ the log, naming it, and the call fails (pythonfmu reports any Python exception a
 
 from __future__ import annotations
 
+import ctypes
+import dataclasses
+import functools
 import importlib
 import importlib.util
 import io
@@ -92,16 +95,48 @@ def _build_id(folder: Path) -> str | None:
 
 
 def _build_counts(resources: str | None) -> tuple[int, int]:
-    """(K slots, S support channels) fixed when the FMU was built (resources/ocl_build.json)."""
-    try:
-        record = json.loads((Path(resources) / BUILD_RECORD).read_text())
-        return int(record["slots"]), int(record["supports"])
-    except (TypeError, OSError, ValueError, KeyError):
+    """(K slots, S support channels) fixed when the FMU was built (resources/ocl_build.json);
+    the defaults only when the script runs outside an FMU."""
+    if resources is None:
         return DEFAULT_SLOTS, DEFAULT_SUPPORTS
+    path = Path(resources) / BUILD_RECORD
+    try:
+        record = json.loads(path.read_text())
+        return int(record["slots"]), int(record["supports"])
+    except (OSError, ValueError, KeyError) as exc:
+        raise RuntimeError(f"{path}: cannot read the slot and support counts of this FMU "
+                           f"({exc}); rebuild it with `ocl-cosim build-fmus`") from None
 
 
-class CatenaryParameterError(ValueError):
-    """A parameter value the catenary cannot use; the message names the FMI parameter."""
+def _give_back_references(slave) -> None:
+    """pythonfmu 0.7.0 answers an exception with fmi2Fatal and, in PySlaveInstance::cleanPyObject,
+    releases one reference each to the slave instance, its class and its log queue, which it keeps
+    using and releases again when the instance is freed or reset: that double release corrupted
+    the host's heap and crashed it later. One reference to each is taken here first, so the
+    counts come out right (should a later pythonfmu not release them, this leaks one instance
+    instead of crashing)."""
+    for obj in (slave, type(slave), slave.log_queue):
+        ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
+
+
+def _fmi_entry(method):
+    """An FMI call into the slave: an exception is logged (unless it was already, naming the
+    parameter) and passed on to pythonfmu, which makes it the call's error status."""
+    @functools.wraps(method)
+    def call(self, *args):
+        try:
+            return method(self, *args)
+        except Exception as exc:
+            if not isinstance(exc, ParameterError):
+                self.log(f"Catenary: {method.__name__} failed: {type(exc).__name__}: {exc}",
+                         Fmi2Status.error)
+            _give_back_references(self)
+            raise
+    return call
+
+
+class ParameterError(ValueError):
+    """A parameter value the catenary cannot use; already logged, naming the FMI parameter."""
 
 
 class Catenary(Fmi2Slave):
@@ -122,7 +157,6 @@ class Catenary(Fmi2Slave):
         self._stepper = None
         self._model_key = None  # the parameters the stepper was set up with
         self._start_key = None  # the inputs of the static start
-        self._info = {}
         # inputs (start of the step) and outputs (end of the last step), updated in place
         self._x, self._speed, self._force, self._force_rate = (np.zeros(K) for _ in range(4))
         self._wire_height, self._wire_velocity, self._wire_height_rate, self._w_free = (
@@ -261,12 +295,12 @@ class Catenary(Fmi2Slave):
             self._stepper = core.CatenaryStepper(core.create_catenary(self._config()),
                                                  self.n_slots)
         except core.CatenaryConfigError as exc:
-            self._fail(_fmi_names(str(exc)))
+            self._fail(_fmi_names(str(exc), self._params["line"]))
         except Exception as exc:  # form-finding or set-up failed: report, do not crash the host
             self._fail(f"set-up of line {self._params['line']!r} failed: "
                        f"{type(exc).__name__}: {exc}")
         self._model_key, self._start_key = key, None
-        info = self._info = self._stepper.dyn.info
+        info = self._stepper.dyn.info
         support_x = np.asarray(info["support_x_m"], float)
         used = min(support_x.size, self.n_channels)
         if support_x.size > self.n_channels:
@@ -297,7 +331,7 @@ class Catenary(Fmi2Slave):
 
     def _fail(self, message: str):
         self.log(f"Catenary: {message}", Fmi2Status.error)
-        raise CatenaryParameterError(message)
+        raise ParameterError(message)
 
     def _copy_outputs(self):
         s = self._stepper
@@ -309,13 +343,16 @@ class Catenary(Fmi2Slave):
         self._uplift[:used] = s.support_uplift()[:used]
 
     # -- FMI calls ------------------------------------------------------------------------------
+    @_fmi_entry
     def enter_initialization_mode(self):
         self._mode = _INITIALIZING
 
+    @_fmi_entry
     def exit_initialization_mode(self):
         self._static_start()
         self._mode = _STEPPING
 
+    @_fmi_entry
     def do_step(self, current_time: float, step_size: float) -> bool:
         if self._mode != _STEPPING:
             self.log("Catenary: do_step before exit_initialization_mode", Fmi2Status.error)
@@ -332,31 +369,49 @@ class Catenary(Fmi2Slave):
         self._wire_height_rate[:] = (self._wire_height - before) / step_size
         return True
 
+    # pythonfmu's own FMI calls, guarded like the ones above
+    setup_experiment = _fmi_entry(Fmi2Slave.setup_experiment)
+    terminate = _fmi_entry(Fmi2Slave.terminate)
+    get_real = _fmi_entry(Fmi2Slave.get_real)
+    get_integer = _fmi_entry(Fmi2Slave.get_integer)
+    get_boolean = _fmi_entry(Fmi2Slave.get_boolean)
+    get_string = _fmi_entry(Fmi2Slave.get_string)
+    set_real = _fmi_entry(Fmi2Slave.set_real)
+    set_integer = _fmi_entry(Fmi2Slave.set_integer)
+    set_boolean = _fmi_entry(Fmi2Slave.set_boolean)
+    set_string = _fmi_entry(Fmi2Slave.set_string)
+
     # -- state (rollback and serialisation of the whole model, not only the variables) ----------
+    @_fmi_entry
     def _get_fmu_state(self) -> dict:
         state = {f"param.{k}": v for k, v in self._params.items()}
         state["mode"] = self._mode
         for name in _ARRAYS:
             state[f"var.{name}"] = getattr(self, name).copy()
         if self._stepper is not None and self._start_key is not None:
-            dyn, x, speed, f = self._stepper.get_state()
-            state.update({"core.time": dyn.time, "core.u": dyn.u, "core.v": dyn.v,
-                          "core.a": dyn.a, "core.slack": dyn.slack, "core.x": x,
-                          "core.speed": speed, "core.f": f})
+            # the stepper's state: (CatenaryState, arrays of the stepper's own...), flattened
+            dyn, *arrays = self._stepper.get_state()
+            state.update({f"core.dyn.{f.name}": getattr(dyn, f.name)
+                          for f in dataclasses.fields(dyn)})
+            state.update({f"core.{i}": a for i, a in enumerate(arrays)})
+            state["core.count"] = len(arrays)
         return state
 
+    @_fmi_entry
     def _set_fmu_state(self, state: dict):
+        if "invalid" in state or "mode" not in state:
+            self._fail(f"set_fmu_state: {state.get('invalid', 'not a state of this FMU')}")
         for key, value in state.items():
             if key.startswith("param."):
                 self._params[key[6:]] = value
         for name in _ARRAYS:
             getattr(self, name)[...] = state[f"var.{name}"]
-        if "core.u" in state:
+        if "core.dyn.u" in state:
             stepper = self._model()
             dyn = importlib.import_module(CORE + ".dynamics").CatenaryState(
-                time=state["core.time"], u=state["core.u"], v=state["core.v"],
-                a=state["core.a"], slack=state["core.slack"])
-            stepper.set_state((dyn, state["core.x"], state["core.speed"], state["core.f"]))
+                **{k[9:]: v for k, v in state.items() if k.startswith("core.dyn.")})
+            arrays = [state[f"core.{i}"] for i in range(state["core.count"])]
+            stepper.set_state((dyn, *arrays))
             self._start_key = (self._x.tobytes(), self._force.tobytes(), self._speed.tobytes())
             for name in _ARRAYS:  # the outputs as they were (set_state recomputes the same)
                 getattr(self, name)[...] = state[f"var.{name}"]
@@ -370,9 +425,14 @@ class Catenary(Fmi2Slave):
 
     @staticmethod
     def _fmu_state_from_bytes(data: bytes) -> dict:
-        with np.load(io.BytesIO(data), allow_pickle=False) as arrays:
-            return {k: (arrays[k].item() if arrays[k].ndim == 0 else arrays[k].copy())
-                    for k in arrays.files}
+        # never raises (pythonfmu would lose track of the instance, see _give_back_references):
+        # bytes that are not a state become a state that set_fmu_state reports
+        try:
+            with np.load(io.BytesIO(data), allow_pickle=False) as arrays:
+                return {k: (arrays[k].item() if arrays[k].ndim == 0 else arrays[k].copy())
+                        for k in arrays.files}
+        except Exception as exc:
+            return {"invalid": f"not a serialized state of this FMU ({type(exc).__name__}: {exc})"}
 
 
 # every variable array of the slave: saved with the state
@@ -381,12 +441,14 @@ _ARRAYS = ("_x", "_speed", "_force", "_force_rate", "_wire_height", "_wire_veloc
            "_calculated")
 
 
-def _fmi_names(message: str) -> str:
+def _fmi_names(message: str, line: str) -> str:
     """A core message with its configuration keys replaced by the FMI parameter names."""
     for name, key in CONFIG_KEYS.items():
         if key != name:
             message = message.replace(key, name)
     if message.startswith("invalid line definition"):
-        message = "line: " + message
+        problems = message.split(":", 1)[1]
+        message = (f"line: expected a preset name or the path of a valid line definition file, "
+                   f"got {line!r}:{problems}")
     return " ".join(message.split())
 

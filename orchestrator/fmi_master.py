@@ -26,7 +26,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from .direct import CouplingError, TimeSeries
+from .direct import CouplingError, Progress, TimeSeries
 from .fmi_slave import FmuSlave, SlaveError
 
 log = logging.getLogger(__name__)
@@ -56,14 +56,18 @@ class FmuRun:
         self.cat = FmuSlave(config.catenary_fmu, "catenary")
         self.pans = [FmuSlave(p.fmu, f"pantograph_{k + 1}")
                      for k, p in enumerate(config.pantographs)]
-        for p in self.pans:
-            if not p.can_get_set_state:
-                raise SlaveError(f"{p.path}: the predicted-implicit master needs "
-                                 "canGetAndSetFMUstate for trial steps", p.name)
         self.offsets = np.array([p.offset_m for p in config.pantographs], float)
         P = len(self.pans)
         self.slots = [f"pantograph_{k + 1}" for k in range(P)]
         self.n_supports = 0
+        # pantographs that can solve the contact against the catenary's prediction themselves
+        self.compliant = all({"wire_height_free", "wire_compliance"} <= set(p.variables)
+                             for p in self.pans)
+        for p in self.pans:
+            if not self.compliant and not p.can_get_set_state:
+                raise SlaveError(f"{p.path}: the predicted-implicit master needs either the "
+                                 "inputs wire_height_free and wire_compliance or "
+                                 "canGetAndSetFMUstate for trial steps", p.name)
 
     def positions(self, step: int) -> np.ndarray:
         c = self.config
@@ -123,25 +127,30 @@ class FmuRun:
                      + [f"{s}.compliance_{j + 1}" for s in self.slots for j in range(P)]
                      + [f"support_{j + 1}.uplift" for j in range(self.n_supports)])
         T = n_steps + 1
-        ts = TimeSeries(time_s=np.arange(T) * dt, x_m=np.zeros((T, P)),
-                        contact_force_N=np.zeros((T, P)), head_height_m=np.zeros((T, P)),
-                        wire_height_m=np.zeros((T, P)),
-                        support_uplift_m=np.zeros((T, self.n_supports)), support_x_m=sup_x,
-                        info={"time_step_s": dt, "speed_m_s": v, "master": "predicted-implicit"})
+        ts = TimeSeries.allocate(T, P, sup_x, dt, {"time_step_s": dt, "speed_m_s": v,
+                                                   "master": "predicted-implicit"})
         vals = np.array(self.cat.get_real(out_names))
+        set_cat = self.cat.fast(self._catenary_inputs(x, f, np.zeros(P))[0])[0]
+        get_cat = self.cat.fast(out_names)[1]
         self._record(ts, 0, x, f, vals)
         slope = np.zeros(P)
         t0 = time.perf_counter()
-        next_report = 0.0
+        report = Progress(progress, T)
         for i in range(1, T):
             t = (i - 1) * dt
             x1 = self.positions(i)
             try:
                 f1, slope = self._solve_contact(t, dt, vals, f, slope, v)
-                names, values = self._catenary_inputs(x, f, (f1 - f) / dt)
-                self.cat.set_real(names, values)
-                self.cat.do_step(t, dt)
-                vals = np.array(self.cat.get_real(out_names))
+                rate = (f1 - f) / dt
+                cat_in = [val for k in range(P) for val in (x[k], v, f[k], rate[k])]
+                try:
+                    set_cat(cat_in)
+                    self.cat.raw_step(t, dt)
+                    vals = np.array(get_cat())
+                except SlaveError:
+                    raise
+                except Exception as exc:
+                    raise self.cat.error(f"step at t = {t:.6f} s", exc) from None
                 if not np.all(np.isfinite(vals)) or not np.all(np.isfinite(f1)):
                     raise SlaveError(f"non-finite output at t = {i * dt:.4f} s", "catenary",
                                      self.cat.last_log_lines())
@@ -149,12 +158,9 @@ class FmuRun:
                 raise CouplingError(f"t = {i * dt:.4f} s: {exc}", ts.truncated(i)) from exc
             x, f = x1, f1
             self._record(ts, i, x, f, vals)
-            if progress is not None and i / T >= next_report:
-                progress(i / T)
-                next_report += 0.02
+            report(i)
         ts.info["wall_time_s"] = time.perf_counter() - t0
-        if progress is not None:
-            progress(1.0)
+        report.done()
         return ts
 
     def _record(self, ts, i, x, f, vals):
@@ -162,13 +168,17 @@ class FmuRun:
         ts.x_m[i] = x
         ts.contact_force_N[i] = f
         ts.wire_height_m[i] = vals[:P]
-        ts.head_height_m[i] = [p.get_real(["head_height"])[0] for p in self.pans]
+        if i == 0 or not self.compliant:
+            self._heads = [p.get_real(["head_height"])[0] for p in self.pans]
+        ts.head_height_m[i] = self._heads
         ts.support_uplift_m[i] = vals[3 * P + P * P:]
 
     def _solve_contact(self, t, dt, vals, f0, slope, v):
         P = len(self.pans)
         w0, wv0, w_free = vals[:P], vals[P:2 * P], vals[2 * P:3 * P]
         G = vals[3 * P:3 * P + P * P].reshape(P, P)
+        if self.compliant:
+            return self._solve_in_pantographs(t, dt, w0, wv0, w_free, G, f0, v), slope
         saved = [p.get_state() for p in self.pans]
         f = f0.copy()
         try:
@@ -195,6 +205,27 @@ class FmuRun:
         finally:
             for k, p in enumerate(self.pans):
                 p.free_state(saved[k])
+
+    def _solve_in_pantographs(self, t, dt, w0, wv0, w_free, G, f0, v):
+        """Pantograph FMUs that take the wire's prediction (`wire_height_free`,
+        `wire_compliance`) solve the contact themselves in one step: the coupling is implicit
+        with no trial steps. The other pantographs' share of G (small: 1 ms of wave travel)
+        enters with their last force."""
+        P = len(self.pans)
+        f = np.empty(P)
+        if not hasattr(self, "_pan_io"):
+            self._pan_io = [p.fast(["wire_height", "wire_velocity", "speed", "wire_height_free",
+                                    "wire_compliance"])[0] for p in self.pans]
+            self._pan_out = [p.fast(["contact_force", "head_height"])[1] for p in self.pans]
+        for k, p in enumerate(self.pans):
+            cross = float(G[k] @ f0) - G[k, k] * f0[k]
+            try:
+                self._pan_io[k]([w0[k], wv0[k], v, w_free[k] + cross, G[k, k]])
+                p.raw_step(t, dt)
+                f[k], self._heads[k] = self._pan_out[k]()
+            except Exception as exc:
+                raise p.error(f"step at t = {t:.6f} s", exc) from None
+        return f
 
     def close(self):
         for s in [self.cat, *self.pans]:

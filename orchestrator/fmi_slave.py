@@ -135,6 +135,18 @@ class FmuSlave:
             elif t == "String":
                 self._call("setString", lambda: self._fmu.setString(vr, [str(v) for v in vals]))
 
+    def fast(self, names: Sequence[str]):
+        """(set, get) callables bound to these variables' value references, for hot loops: no
+        name lookup, no conversion; errors surface as fmpy's FMICallException, which the caller
+        turns into a SlaveError with `error()`."""
+        vr = self.vrs(names)
+        fmu = self._fmu
+        return (lambda values: fmu.setReal(vr, values)), (lambda: fmu.getReal(vr))
+
+    def error(self, what: str, exc: Exception) -> "SlaveError":
+        return SlaveError(f"{self.name}: {what} failed ({exc})", self.name,
+                          self.last_log_lines())
+
     def set_real(self, names: Sequence[str], values: Iterable[float]) -> None:
         vr = self.vrs(names)
         vals = [float(v) for v in values]
@@ -164,6 +176,11 @@ class FmuSlave:
     def reset(self) -> None:
         """Back to the instantiated state (fmi2Reset): parameters and initialisation again."""
         self._call("reset", self._fmu.reset)
+
+    def raw_step(self, t: float, dt: float) -> None:
+        """doStep without the error wrapping (hot loops; see `fast`)."""
+        self._fmu.doStep(currentCommunicationPoint=t, communicationStepSize=dt,
+                         noSetFMUStatePriorToCurrentPoint=not self.can_get_set_state)
 
     def get_state(self):
         return self._call("getFMUstate", self._fmu.getFMUstate)

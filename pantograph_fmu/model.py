@@ -432,7 +432,7 @@ class LumpedPantograph:
         # leaves the bracket (the contact switch makes P piecewise linear).
         lo, hi = 0.0, math.inf
         f = max(self._force, 0.0)
-        slope = getattr(self, "_coupling_slope", 0.0)
+        slope = self._contact_slope(float(dt), saved)
         w_prev = p_prev = None
         for it in range(40):
             w_end = w_free + g * f
@@ -442,7 +442,6 @@ class LumpedPantograph:
             p = self._force
             r = p - f
             if abs(r) <= 1e-9 * max(1.0, abs(p)) or g == 0.0:
-                self._coupling_slope = slope
                 return w_end
             if r > 0:
                 lo = max(lo, f)
@@ -455,10 +454,32 @@ class LumpedPantograph:
             if not lo < f_new < hi:
                 f_new = 0.5 * (lo + hi) if math.isfinite(hi) else max(2.0 * f, f + abs(r))
             f = f_new
-        self._coupling_slope = slope
         logger.warning("pantograph: implicit contact with the wire did not converge in 40 trial "
                        "steps (residual %.3e N)", r)
         return w_end
+
+    def _contact_slope(self, dt: float, saved: PantographState) -> float:
+        """d(end contact force)/d(end wire height) of a step of dt in contact: a property of the
+        linear step alone (not of the state), measured once per dt from a canonical state so
+        that results never depend on the history (rollback stays bit-identical)."""
+        cache = self.__dict__.setdefault("_slopes", {})
+        slope = cache.get(dt)
+        if slope is None:
+            n = self._n
+            canonical = _snapshot({
+                "time": 0.0, "time_error": 0.0, "reference_height": 0.0, "roof_preload": 0.0,
+                "in_contact": True, "contact_force": 0.0, "wire_height": 0.0,
+                "wire_velocity": 0.0, "speed": saved.speed,
+                "_vectors": ((0.01,) + (0.0,) * (n - 1), (0.0,) * n, (0.0,) * n)})
+            forces = []
+            for w_end in (0.0, 1e-3):
+                self.set_state(canonical)
+                self.step(dt, 0.0, 0.0, saved.speed, wire_height_end=w_end)
+                forces.append(self._force)
+            self.set_state(saved)
+            slope = (forces[1] - forces[0]) / 1e-3
+            cache[dt] = slope
+        return slope
 
     @staticmethod
     def _checked_step_inputs(dt, wire_height, wire_velocity, speed, wire_height_end,

@@ -1,0 +1,49 @@
+"""FMI overhead: the EN 50318 300 km/h case through Catenary.fmu + Pantograph.fmu and the fmpy
+predicted-implicit master, against the same cores driven in-process by the direct driver.
+
+Prints both wall times (set-up included and excluded) and their ratio (target: at most 1.2),
+and the real-time factor of the FMU run (target at least 1, aim 10). Builds the FMUs into a
+temporary folder first (not timed).
+
+    python benchmarks/fmu_overhead.py
+"""
+
+import tempfile
+import time
+from pathlib import Path
+
+from orchestrator.direct import DirectRunConfig, PantographSlot, run_direct
+from orchestrator.fmi_master import FmuPantograph, FmuRunConfig, run_fmus
+from orchestrator.fmu_build import build_fmus
+
+SPEED = 300 / 3.6
+
+
+def main():
+    out = Path(tempfile.mkdtemp(prefix="ocl-bench-"))
+    fmus = build_fmus(out)
+    common = dict(speed_m_s=SPEED, start_m=30.0, end_m=570.0, time_step_s=1e-3)
+    t0 = time.perf_counter()
+    direct = run_direct(DirectRunConfig(
+        catenary={"line": "en50318-2002", "element_length_m": 1.0},
+        pantographs=(PantographSlot({"preset": "en50318-2002"}),), **common))
+    t_direct = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    via = run_fmus(FmuRunConfig(
+        catenary_fmu=fmus["Catenary"], catenary_parameters={"line": "en50318-2002",
+                                                            "element_length": 1.0},
+        pantographs=(FmuPantograph(fmus["Pantograph"], {"preset": "en50318-2002"}),),
+        **common))
+    t_fmu = time.perf_counter() - t0
+    sim = float(via.time_s[-1])
+    print(f"EN 50318, 300 km/h, {sim:.2f} s simulated, 1 ms steps, 1 m elements")
+    print(f"{'':24} {'total [s]':>10} {'stepping [s]':>13} {'real-time factor':>17}")
+    for name, total, ts in (("direct (in-process)", t_direct, direct), ("FMUs + fmpy", t_fmu, via)):
+        step = ts.info["wall_time_s"]
+        print(f"{name:24} {total:10.2f} {step:13.2f} {sim / step:17.2f}")
+    print(f"ratio FMU / direct: {t_fmu / t_direct:.2f} total, "
+          f"{via.info['wall_time_s'] / direct.info['wall_time_s']:.2f} stepping (target <= 1.2)")
+
+
+if __name__ == "__main__":
+    main()
