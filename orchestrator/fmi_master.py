@@ -19,6 +19,7 @@ time series recorded so far.
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -136,9 +137,10 @@ class FmuRun:
         slope = np.zeros(P)
         t0 = time.perf_counter()
         report = Progress(progress, T)
+        positions = self.positions(np.arange(T)[:, None])  # (T, P), from the integer clock
         for i in range(1, T):
             t = (i - 1) * dt
-            x1 = self.positions(i)
+            x1 = positions[i]
             try:
                 f1, slope = self._solve_contact(t, dt, vals, f, slope, v)
                 rate = (f1 - f) / dt
@@ -151,7 +153,7 @@ class FmuRun:
                     raise
                 except Exception as exc:
                     raise self.cat.error(f"step at t = {t:.6f} s", exc) from None
-                if not np.all(np.isfinite(vals)) or not np.all(np.isfinite(f1)):
+                if not math.isfinite(float(vals.sum()) + float(f1.sum())):
                     raise SlaveError(f"non-finite output at t = {i * dt:.4f} s", "catenary",
                                      self.cat.last_log_lines())
             except (SlaveError, np.linalg.LinAlgError) as exc:

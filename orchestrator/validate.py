@@ -112,7 +112,7 @@ def main(args) -> int:
             print(f"error: {scenario.name}: {exc}", file=sys.stderr)
             return 1
         m = metrics[0]
-        results[label] = {"scenario": str(path), "metrics": m,
+        results[label] = {"scenario": f"scenarios/{fname}", "metrics": m,
                           "wall_time_s": ts.info.get("wall_time_s"),
                           "simulated_time_s": float(ts.time_s[-1])}
         for q in QUANTITIES:
