@@ -17,9 +17,9 @@ the log, naming it, and the call fails (pythonfmu reports any Python exception a
 
 from __future__ import annotations
 
-import ctypes
 import dataclasses
 import functools
+import math
 import importlib
 import importlib.util
 import io
@@ -108,20 +108,24 @@ def _build_counts(resources: str | None) -> tuple[int, int]:
                            f"({exc}); rebuild it with `ocl-cosim build-fmus`") from None
 
 
-def _give_back_references(slave) -> None:
-    """pythonfmu 0.7.0 answers an exception with fmi2Fatal and, in PySlaveInstance::cleanPyObject,
-    releases one reference each to the slave instance, its class and its log queue, which it keeps
-    using and releases again when the instance is freed or reset: that double release corrupted
-    the host's heap and crashed it later. One reference to each is taken here first, so the
-    counts come out right (should a later pythonfmu not release them, this leaks one instance
-    instead of crashing)."""
-    for obj in (slave, type(slave), slave.log_queue):
-        ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
+def _failure_value(method_name: str, args: tuple):
+    """What an FMI call returns after a failure it has logged: pythonfmu 0.7.0 turns an exception
+    into fmi2Fatal and then over-releases the slave's Python objects (a double free that crashed
+    hosts at exit), so no exception is ever let through. A failed call says so in the log (at
+    error level, naming the parameter); `do_step` then returns False (fmi2Discard), outputs read
+    NaN."""
+    if method_name == "do_step":
+        return False
+    if method_name.startswith("get_"):
+        n = len(args[0]) if args else 0
+        return {"get_real": [math.nan] * n, "get_integer": [0] * n, "get_boolean": [False] * n,
+                "get_string": [""] * n}.get(method_name)
+    return None
 
 
 def _fmi_entry(method):
     """An FMI call into the slave: an exception is logged (unless it was already, naming the
-    parameter) and passed on to pythonfmu, which makes it the call's error status."""
+    parameter), remembered, and answered with `_failure_value`; every later `do_step` fails."""
     @functools.wraps(method)
     def call(self, *args):
         try:
@@ -130,8 +134,8 @@ def _fmi_entry(method):
             if not isinstance(exc, ParameterError):
                 self.log(f"Catenary: {method.__name__} failed: {type(exc).__name__}: {exc}",
                          Fmi2Status.error)
-            _give_back_references(self)
-            raise
+            self._failure = str(exc)
+            return _failure_value(method.__name__, args)
     return call
 
 
@@ -354,6 +358,9 @@ class Catenary(Fmi2Slave):
 
     @_fmi_entry
     def do_step(self, current_time: float, step_size: float) -> bool:
+        if getattr(self, "_failure", None):
+            self.log(f"Catenary: cannot step after the error: {self._failure}", Fmi2Status.error)
+            return False
         if self._mode != _STEPPING:
             self.log("Catenary: do_step before exit_initialization_mode", Fmi2Status.error)
             return False
@@ -425,7 +432,7 @@ class Catenary(Fmi2Slave):
 
     @staticmethod
     def _fmu_state_from_bytes(data: bytes) -> dict:
-        # never raises (pythonfmu would lose track of the instance, see _give_back_references):
+        # never raises (pythonfmu mishandles exceptions, see _failure_value):
         # bytes that are not a state become a state that set_fmu_state reports
         try:
             with np.load(io.BytesIO(data), allow_pickle=False) as arrays:

@@ -83,33 +83,47 @@ class FmuRun:
         return names, values
 
     def _start(self):
-        """Static start: catenary statics under the pantographs' forces and pantographs in
-        equilibrium on that wire, by one fixed-point pass (the catenary's compliance times the
-        pantograph's static stiffness is ~0.03, so one pass leaves < 0.1 N)."""
+        """Static start, in initialisation mode: the catenary's statics under the pantographs'
+        forces and the pantographs in equilibrium on that wire, iterated to a fixed point (the
+        FMUs recompute their initial outputs when their inputs change; the catenary's
+        compliance times the pantograph's static stiffness is ~0.03, so a few passes)."""
         c, P = self.config, len(self.pans)
         x = self.positions(0)
-        f = np.zeros(P)
         cat_params = dict(c.catenary_parameters)
         cat_params.setdefault("time_step", c.time_step_s)
-        for attempt in range(2):
-            if attempt:
-                self.cat.reset()
-            self.cat.set_parameters(cat_params)
+        self.cat.set_parameters(cat_params)
+        self.cat.enter_initialization(0.0)
+        height = (self.cat.get_real(["nominal_contact_wire_height"])[0]
+                  if "nominal_contact_wire_height" in self.cat.variables else None)
+        for k, p in enumerate(self.pans):
+            params = dict(c.pantographs[k].parameters)
+            if height is not None and "working_height" in p.variables:
+                params.setdefault("working_height", height)
+            p.set_parameters(params)
+            p.enter_initialization(0.0)
+        f = np.zeros(P)
+        for _ in range(50):
             names, values = self._catenary_inputs(x, f, np.zeros(P))
-            self.cat.initialize(0.0, dict(zip(names, values)))
-            w = np.array(self.cat.get_real([f"{s}.wire_height" for s in self.slots]))
-            height = self.cat.get_real(["nominal_contact_wire_height"])[0] \
-                if "nominal_contact_wire_height" in self.cat.variables else None
+            self.cat.set_real(names, values)
+            w = self.cat.get_real([f"{s}.wire_height" for s in self.slots])
+            if not all(math.isfinite(v) for v in w):
+                raise SlaveError("the catenary could not set up its static start (see its log)",
+                                 "catenary", self.cat.last_log_lines())
             for k, p in enumerate(self.pans):
-                if attempt:
-                    p.reset()
-                params = dict(c.pantographs[k].parameters)
-                if height is not None and "working_height" in p.variables:
-                    params.setdefault("working_height", height)
-                p.set_parameters(params)
-                p.initialize(0.0, {"wire_height": w[k], "wire_velocity": 0.0,
-                                   "speed": c.speed_m_s, "wire_height_rate": 0.0})
-            f = np.array([p.get_real(["contact_force"])[0] for p in self.pans])
+                p.set_real(["wire_height", "wire_velocity", "speed", "wire_height_rate"],
+                           [w[k], 0.0, c.speed_m_s, 0.0])
+            f_new = np.array([p.get_real(["contact_force"])[0] for p in self.pans])
+            for k, p in enumerate(self.pans):
+                if not math.isfinite(f_new[k]):
+                    raise SlaveError("the pantograph could not set up its static start (see its "
+                                     "log)", p.name, p.last_log_lines())
+            converged = np.max(np.abs(f_new - f)) < 1e-9
+            f = f_new
+            if converged:
+                break
+        self.cat.exit_initialization()
+        for p in self.pans:
+            p.exit_initialization()
         return x, f
 
     # -- run ------------------------------------------------------------------------------------

@@ -162,10 +162,18 @@ class FmuSlave:
 
     # -- life cycle -----------------------------------------------------------------------------
     def initialize(self, start_time: float = 0.0, inputs: Mapping[str, float] | None = None):
-        self._call("setupExperiment", lambda: self._fmu.setupExperiment(startTime=start_time))
-        self._call("enterInitializationMode", self._fmu.enterInitializationMode)
+        self.enter_initialization(start_time)
         if inputs:
             self.set_real(list(inputs), list(inputs.values()))
+        self.exit_initialization()
+
+    def enter_initialization(self, start_time: float = 0.0) -> None:
+        """setupExperiment and enterInitializationMode: inputs may now be set and outputs read
+        (an FMU computes its initial outputs from its inputs), as often as needed."""
+        self._call("setupExperiment", lambda: self._fmu.setupExperiment(startTime=start_time))
+        self._call("enterInitializationMode", self._fmu.enterInitializationMode)
+
+    def exit_initialization(self) -> None:
         self._call("exitInitializationMode", self._fmu.exitInitializationMode)
 
     def do_step(self, t: float, dt: float) -> None:

@@ -344,16 +344,18 @@ BAD = [("Catenary", {"line": "no-such-line"}, "line"),
                          ids=[f"{m}-{p}" for m, _, p in BAD])
 def test_bad_parameter_gives_error_status_and_names_it(fmus, unzipped, model, values,
                                                        parameter):
-    """pythonfmu 0.7 returns fmi2Fatal for any exception raised in Python, so the status is
-    Fatal rather than Error; either way the host carries on and the log names the parameter."""
+    """The log names the parameter at error level when the FMU initialises, and the first step
+    fails (fmi2Discard); no exception reaches pythonfmu 0.7.0, whose exception path returns
+    fmi2Fatal and over-releases the instance (a host crash at exit; see _failure_value)."""
     inst = Instance(fmus[model], unzipped[model])
     try:
         inst.fmu.setupExperiment(startTime=0.0)
         inst.set(**values)
         inst.fmu.enterInitializationMode()
+        inst.fmu.exitInitializationMode()
         with pytest.raises(FMICallException) as info:
-            inst.fmu.exitInitializationMode()
-        assert info.value.status in (ERROR, FATAL)
+            inst.fmu.doStep(0.0, 1e-3)
+        assert info.value.status >= 2  # Discard or worse
         errors = [text for status, text in inst.messages if status >= ERROR]
         assert any(re.search(rf"\b{parameter}: .*expected", text) for text in errors), errors
     finally:
@@ -376,8 +378,9 @@ for i in range(4):
     fmu.setupExperiment(startTime=0.0)
     fmu.setReal([vr[name]], [bad])
     fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
     try:
-        fmu.exitInitializationMode()
+        fmu.doStep(0.0, 1e-3)
         sys.exit("no error for a bad " + name)
     except FMICallException:
         pass

@@ -1,0 +1,230 @@
+"""`ocl-cosim run`: a short EN 50318 300 km/h scenario through both drivers, the result files, the
+run record, --set, and bad input that ends with a message and exit code 2 (no traceback).
+
+The short scenario runs the leading pantograph from x = 55 m to 121 m (0.79 s), so that the
+evaluation span 2 (60-120 m) is covered. The FMUs are built once into a temporary folder.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import hashlib
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from orchestrator import run
+from orchestrator.direct import CouplingError, TimeSeries
+
+pytest.importorskip("fmpy")
+pytest.importorskip("pythonfmu")
+
+SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "en50318-2002-300.toml"
+DT = 1e-3  # s, the scenario's time step
+
+# The fmu and direct drivers carry out the same monolithic coupling per step (docs/fmus.md):
+# from the same static start they agree to ~1e-10 N; 1e-3 N leaves room for round-off only.
+DRIVER_FORCE_ABS_N = 1e-3
+# What tests/test_fmus.py accepts for the statistics of the two drivers (issue 4).
+DRIVER_STATISTICS_REL = 5e-3
+# x = start + v * i * dt from the integer step count: exact to round-off.
+POSITION_ABS_M = 1e-9
+
+
+def short_scenario(folder: Path) -> Path:
+    text = SCENARIO.read_text(encoding="utf-8")
+    for old, new in (('name = "en50318-2002-300"', 'name = "short-300"'),
+                     ("start_m = 30.0", "start_m = 55.0"), ("end_m = 570.0", "end_m = 121.0"),
+                     ("spans = [5, 6]", "spans = [2, 2]")):
+        assert old in text, old
+        text = text.replace(old, new)
+    path = folder / "short-300.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def ocl_run(*argv) -> tuple[int, str, str]:
+    """`ocl-cosim run ARGV...` through run.register's parser: (exit code, stdout, stderr)."""
+    parser = argparse.ArgumentParser(prog="ocl-cosim")
+    run.register(parser.add_subparsers())
+    args = parser.parse_args(["run", *map(str, argv)])
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = args.handler(args)
+    return code, out.getvalue(), err.getvalue()
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """The short scenario through both drivers (FMUs built on the way): {driver: (dir, result)}."""
+    tmp = tmp_path_factory.mktemp("run")
+    scenario = short_scenario(tmp)
+    fmu_dir = tmp / "fmus"
+    done = {"scenario": scenario, "fmu_dir": fmu_dir}
+    for driver in ("fmu", "direct"):
+        out = tmp / driver
+        done[driver] = (out, ocl_run(scenario, "--driver", driver, "--out", out,
+                                     "--fmu-dir", fmu_dir))
+    return done
+
+
+def frame(out: Path) -> pd.DataFrame:
+    return pd.read_parquet(out / "timeseries.parquet")
+
+
+@pytest.mark.parametrize("driver", ["fmu", "direct"])
+def test_a_run_writes_every_result_and_prints_the_table(runs, driver):
+    out, (code, stdout, stderr) = runs[driver]
+    assert code == 0, stderr
+    for name in ("timeseries.csv", "timeseries.parquet", "metrics.json", "run.json",
+                 "contact_force.png", "heights.png"):
+        assert (out / name).stat().st_size > 0, name
+    for q in run.QUANTITIES:
+        assert q in stdout
+    assert f"results in {out}" in stdout
+    assert "100 %" in stderr  # progress
+    df = frame(out)
+    assert list(df.columns[:5]) == ["time_s", "x_1_m", "contact_force_1_N", "head_height_1_m",
+                                    "wire_height_1_m"]
+    assert "support_1_uplift_m" in df.columns
+    csv = pd.read_csv(out / "timeseries.csv")
+    np.testing.assert_allclose(csv.to_numpy(), df.to_numpy(), rtol=1e-9, atol=1e-12)
+    metrics = json.loads((out / "metrics.json").read_text())
+    (m,) = metrics["pantographs"]
+    for q in run.QUANTITIES:
+        assert np.isfinite(m[q]), q
+    assert m["section_m"] == [60.0, 120.0] and 80.0 < m["mean"] < 160.0
+
+
+def test_the_fmus_were_built_once_with_the_reason_and_are_current(runs):
+    fmu_stderr, direct_stderr = runs["fmu"][1][2], runs["direct"][1][2]
+    assert "building FMUs into" in fmu_stderr and "Catenary.fmu is missing" in fmu_stderr
+    assert "building" not in direct_stderr
+    assert run.stale_reasons(runs["fmu_dir"], 1) == []
+
+
+def test_run_json_records_the_scenario_versions_and_fmu_checksums(runs):
+    record = json.loads((runs["fmu"][0] / "run.json").read_text())
+    assert record["status"] == "done" and record["driver"] == "fmu"
+    assert record["master"] == "predicted-implicit"
+    assert record["scenario_file"] == str(runs["scenario"].resolve())
+    assert record["scenario"]["run"]["end_m"] == 121.0
+    for name in ("ocl_cosim", "python", "numpy", "scipy", "fmpy"):
+        assert record["versions"][name], name
+    for model in ("Catenary", "Pantograph"):
+        fmu = record["fmus"][model]
+        assert fmu["sha256"] == hashlib.sha256(Path(fmu["path"]).read_bytes()).hexdigest()
+        assert fmu["build_record"]["model"] == model
+    assert record["fmu_parameters"]["catenary"] == {"line": "en50318-2002", "time_step": DT,
+                                                    "element_length": 1.0}
+    assert record["simulated_time_s"] == pytest.approx(0.792)
+    assert record["wall_time_s"] > 0
+    direct = json.loads((runs["direct"][0] / "run.json").read_text())
+    assert direct["fmus"] == {} and direct["master"] == "monolithic, in-process"
+
+
+def test_the_drivers_agree_on_the_statistics(runs):
+    a, b = (json.loads((runs[d][0] / "metrics.json").read_text())["pantographs"][0]
+            for d in ("fmu", "direct"))
+    for q in ("mean", "std", "statistical_max", "actual_max", "max_uplift_at_support_mm"):
+        assert a[q] == pytest.approx(b[q], rel=DRIVER_STATISTICS_REL), q
+
+
+def test_the_drivers_agree_on_the_contact_force_series(runs):
+    """Both drivers start from the converged static fixed point and couple without splitting
+    error, so their force series are the same to round-off."""
+    a, b = (frame(runs[d][0])["contact_force_1_N"].to_numpy() for d in ("fmu", "direct"))
+    np.testing.assert_allclose(a, b, rtol=0, atol=DRIVER_FORCE_ABS_N)
+
+
+def test_set_changes_the_speed(runs, tmp_path):
+    code, _, stderr = ocl_run(runs["scenario"], "--driver", "direct", "--out", tmp_path,
+                              "--set", "run.speed_km_h=250")
+    assert code == 0, stderr
+    record = json.loads((tmp_path / "run.json").read_text())
+    assert record["scenario"]["run"]["speed_km_h"] == 250
+    assert record["overrides"] == ["run.speed_km_h=250"]
+    x = frame(tmp_path)["x_1_m"].to_numpy()
+    np.testing.assert_allclose(np.diff(x), 250 / 3.6 * DT, atol=POSITION_ABS_M)
+
+
+def test_overrides_edit_nested_keys_arrays_and_fall_back_to_strings():
+    data = {"line": {"preset": "en50318-2002"}, "pantograph": [{"preset": "a"}, {"preset": "b"}],
+            "evaluation": {"spans": [5, 6]}}
+    new = run.apply_overrides(data, ["line.presag_per_mille=0.2", "line.preset=seed-base",
+                                     "pantograph.2.static_force_N=110",
+                                     "evaluation.spans.2=7", "run.speed_km_h = 250.5"])
+    assert new["line"] == {"preset": "seed-base", "presag_per_mille": 0.2}
+    assert new["pantograph"][1] == {"preset": "b", "static_force_N": 110}
+    assert new["evaluation"]["spans"] == [5, 7] and new["run"]["speed_km_h"] == 250.5
+    assert data["line"] == {"preset": "en50318-2002"}  # the input is left alone
+
+
+def test_scenario_pantographs_map_to_fmu_parameters():
+    table = {"preset": "dsa380", "offset_m": 0.0, "masses_kg": [7.0, 15.0],
+             "stiffness_N_per_m": [9000.0, 80.0], "damping_Ns_per_m": [0.0, 70.0],
+             "static_force_N": 110, "aero_coefficients": [0.001, 0.0, 5.0],
+             "aero_mass_index": 0, "contact_stiffness_N_per_m": 5e4}
+    assert run.pantograph_problems(table, "pantograph[1]") == []
+    assert run.fmu_pantograph_parameters(table) == {
+        "preset": "dsa380", "n_masses": 2, "mass_1": 7.0, "mass_2": 15.0, "stiffness_1": 9000.0,
+        "stiffness_2": 80.0, "damping_1": 0.0, "damping_2": 70.0, "static_force": 110.0,
+        "aero_c2": 0.001, "aero_c1": 0.0, "aero_c0": 5.0, "aero_mass": 1,
+        "contact_stiffness": 5e4}
+
+
+def test_the_fmu_folder_comes_from_the_option_the_environment_or_the_repository(monkeypatch,
+                                                                                tmp_path):
+    monkeypatch.delenv(run.FMU_DIR_ENV, raising=False)
+    assert run.fmu_dir() == run.REPO_FMU_DIR
+    monkeypatch.setenv(run.FMU_DIR_ENV, str(tmp_path))
+    assert run.fmu_dir() == tmp_path
+    assert run.fmu_dir(tmp_path / "x") == tmp_path / "x"
+
+
+@pytest.mark.parametrize("case, argv, expected", [
+    ("unknown key via --set", ["--set", "run.sped_km_h=250"], "run.sped_km_h: unknown key"),
+    ("--set without =", ["--set", "run.speed_km_h"], "expected KEY=VALUE"),
+    ("no such pantograph", ["--set", "pantograph.3.static_force_N=1"], "pantograph.3"),
+    ("unknown pantograph key", ["--set", "pantograph.1.mass=3"], "pantograph[1].mass"),
+    ("bad value", ["--set", "run.speed_km_h=fast"], "run.speed_km_h: expected a finite number"),
+    ("into a value", ["--set", "run.speed_km_h.x=1"], "run.speed_km_h is a value"),
+])
+def test_bad_overrides_give_a_message_and_exit_code_2(runs, tmp_path, case, argv, expected):
+    code, _, stderr = ocl_run(runs["scenario"], "--driver", "direct", "--out", tmp_path, *argv)
+    assert code == 2, case
+    assert expected in stderr and "Traceback" not in stderr, stderr
+    assert not (tmp_path / "run.json").exists()
+
+
+def test_bad_toml_and_a_missing_file_give_a_message_and_exit_code_2(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[run\nspeed_km_h = 300\n")
+    code, _, stderr = ocl_run(bad, "--out", tmp_path / "out")
+    assert code == 2 and f"{bad}" in stderr and "not valid TOML" in stderr
+    code, _, stderr = ocl_run(tmp_path / "nothing.toml", "--out", tmp_path / "out")
+    assert code == 2 and "nothing.toml" in stderr and "no such file" in stderr
+    assert "Traceback" not in stderr
+
+
+def test_a_coupling_error_keeps_what_was_recorded(runs, tmp_path, monkeypatch):
+    partial = TimeSeries.allocate(5, 1, [0.0, 60.0], DT, {"speed_m_s": 1.0})
+    partial.contact_force_N[:] = 120.0
+
+    def failing(config, progress=None):
+        raise CouplingError("coupled step at t = 0.0050 s failed: dropper states did not "
+                            "settle", partial)
+
+    monkeypatch.setattr(run, "run_direct", failing)
+    code, _, stderr = ocl_run(runs["scenario"], "--driver", "direct", "--out", tmp_path)
+    assert code == 1 and "dropper states did not settle" in stderr
+    assert "Traceback" not in stderr
+    record = json.loads((tmp_path / "run.json").read_text())
+    assert record["status"] == "failed" and "dropper states" in record["error"]
+    assert len(pd.read_csv(tmp_path / "timeseries.csv")) == 5
+    assert not (tmp_path / "metrics.json").exists()
