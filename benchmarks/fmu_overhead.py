@@ -1,13 +1,15 @@
 """FMI overhead: the EN 50318 300 km/h case through Catenary.fmu + Pantograph.fmu and the fmpy
 predicted-implicit master, against the same cores driven in-process by the direct driver.
 
-Prints both wall times (set-up included and excluded) and their ratio (target: at most 1.2),
-and the real-time factor of the FMU run (target at least 1, aim 10). Builds the FMUs into a
-temporary folder first (not timed).
+Prints both wall times (set-up included and excluded, the fastest of --repeat interleaved runs
+each, since this machine's speed varies by 10-20 % from minute to minute) and their ratio
+(target: at most 1.2), and the real-time factor of the FMU run (target at least 1, aim 10).
+Builds the FMUs into a temporary folder first (not timed).
 
     python benchmarks/fmu_overhead.py
 """
 
+import argparse
 import tempfile
 import time
 from pathlib import Path
@@ -19,22 +21,34 @@ from orchestrator.fmu_build import build_fmus
 SPEED = 300 / 3.6
 
 
+def _keep(best, name, wall, ts):
+    if name not in best or wall < best[name][0]:
+        best[name] = (wall, ts)
+
+
 def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="runs of each, interleaved; the fastest of each is compared")
+    args = ap.parse_args()
     out = Path(tempfile.mkdtemp(prefix="ocl-bench-"))
     fmus = build_fmus(out)
     common = dict(speed_m_s=SPEED, start_m=30.0, end_m=570.0, time_step_s=1e-3)
-    t0 = time.perf_counter()
-    direct = run_direct(DirectRunConfig(
-        catenary={"line": "en50318-2002", "element_length_m": 1.0},
-        pantographs=(PantographSlot({"preset": "en50318-2002"}),), **common))
-    t_direct = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    via = run_fmus(FmuRunConfig(
-        catenary_fmu=fmus["Catenary"], catenary_parameters={"line": "en50318-2002",
-                                                            "element_length": 1.0},
-        pantographs=(FmuPantograph(fmus["Pantograph"], {"preset": "en50318-2002"}),),
-        **common))
-    t_fmu = time.perf_counter() - t0
+    best = {}
+    for _ in range(args.repeat):  # interleaved, so both see the same machine load
+        t0 = time.perf_counter()
+        ts = run_direct(DirectRunConfig(
+            catenary={"line": "en50318-2002", "element_length_m": 1.0},
+            pantographs=(PantographSlot({"preset": "en50318-2002"}),), **common))
+        _keep(best, "direct", time.perf_counter() - t0, ts)
+        t0 = time.perf_counter()
+        ts = run_fmus(FmuRunConfig(
+            catenary_fmu=fmus["Catenary"], catenary_parameters={"line": "en50318-2002",
+                                                                "element_length": 1.0},
+            pantographs=(FmuPantograph(fmus["Pantograph"], {"preset": "en50318-2002"}),),
+            **common))
+        _keep(best, "fmu", time.perf_counter() - t0, ts)
+    (t_direct, direct), (t_fmu, via) = best["direct"], best["fmu"]
     sim = float(via.time_s[-1])
     print(f"EN 50318, 300 km/h, {sim:.2f} s simulated, 1 ms steps, 1 m elements")
     print(f"{'':24} {'total [s]':>10} {'stepping [s]':>13} {'real-time factor':>17}")

@@ -144,16 +144,20 @@ class CatenaryStepper:
         x1 = self._clamp(x + speed * dt)
         f1 = f + f_rate * dt
         new = ~self._active & ((f != 0.0) | (f1 != 0.0))
+        heights = None
         if new.any():  # a slot starts carrying force: the prediction did not include it
             self._active |= new
             self.dyn.step(dt, x, x1, f, f1)
         elif self._pred is not None and self._matches(dt, x, x1, f):
-            if not self.dyn.commit(self._pred, f1):
+            pred = self._pred
+            if self.dyn.commit(pred, f1):  # the predicted step: its end values are affine in f1
+                heights = (pred.w_free + pred.G @ f1, pred.v_free + pred.H @ f1)
+            else:
                 self.dyn.step(dt, x, x1, f, f1)  # a dropper changed state: solve it exactly
         else:
             self.dyn.step(dt, x, x1, f, f1)
         self._x, self._speed, self._f, self._rate = x1, speed, f1, f_rate
-        self._outputs()
+        self._outputs(heights)
 
     def _matches(self, dt, x0, x1, f0) -> bool:
         """Whether a step is the predicted one (same length, positions within 1 nm, start
@@ -168,10 +172,11 @@ class CatenaryStepper:
         lo, hi = self.dyn.setup.node_x[0], self.dyn.setup.node_x[-1]
         return np.clip(x, lo, hi)  # a slot off the line carries no force and sees the end
 
-    def _outputs(self) -> None:
+    def _outputs(self, heights=None) -> None:
         d = self.dyn
-        self.wire_height = d.wire_height(self._x)
-        self.wire_velocity = d.wire_velocity(self._x)
+        if heights is None:
+            heights = (d.wire_height(self._x), d.wire_velocity(self._x))
+        self.wire_height, self.wire_velocity = heights
         h = self.prediction_step
         x1 = self._clamp(self._x + self._speed * h)
         # predict with the droppers' states that the likely end forces (the force extrapolated

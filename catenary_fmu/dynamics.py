@@ -193,6 +193,7 @@ class CatenaryDynamics:
         self._cw_red = self._red[cw_z]
         self._support_red = self._red[np.asarray(setup.support_dofs, int)]
         self._located: dict[bytes, tuple] = {}
+        self._base = None
         self._xl = self._x.tolist()
         self._cw_L0l = self._cw_L0.tolist()
         self._state: CatenaryState | None = None
@@ -373,25 +374,15 @@ class CatenaryDynamics:
             x0 = x1
         op = self.operator(dt)
         am, af, g, b = self.am, self.af, self.gamma, self.nb
-        u, v, a = st.u, st.v, st.a
-        u_hat = u + dt * v + dt * dt * (0.5 - b) * a
-        v_hat = v + dt * (1 - g) * a
-        u_c = (1 - af) * u_hat + af * u
-        v_c = (1 - af) * v_hat + af * v
-        slack = st.slack
-        # F_alpha - M (a_m a_n) - C v_c - K_mod u_c + (static forces of slack droppers)
-        rhs = (af * self.load_vector(x0, f0)
-               - self.M @ (am * a + self.alpha * v_c)
-               - self.K @ (u_c + self.beta * v_c))
-        if slack.any():
-            idx = np.nonzero(slack)[0]
-            rhs += self._b(idx, self.N0[idx] + self.k_d[idx] * self._bt(u_c, idx))
         loaded = np.ones(x1.size, bool) if loaded is None else np.asarray(loaded, bool)
-        cols = np.empty((self.n_dofs, 1 + int(loaded.sum())), order="F")
-        cols[:, 0] = rhs
-        for k, xk in enumerate(x1[loaded]):
-            cols[:, k + 1] = self.load_vector([xk], [1.0 - af])
-        Y = op.lu.solve(cols)
+        u_hat, v_hat, u_c, Y0 = self._base_solve(st, op, dt, x0, x1, f0, loaded)
+        slack = st.slack
+        Y = Y0.copy()
+        if slack.any():
+            # the slack droppers' static forces and removed stiffness on the right-hand side:
+            # S^-1 of sum_d w_d b_d is Z w (Z = S^-1 B precomputed), no new solve
+            idx = np.nonzero(slack)[0]
+            Y[:, 0] += op.Z[:, idx] @ (self.N0[idx] + self.k_d[idx] * self._bt(u_c, idx))
         Y = self._woodbury(Y, op.Z, op.BtZ, op.d_slack, slack)
         a0 = Y[:, 0]
         Za = np.zeros((self.n_dofs, x1.size))
@@ -414,6 +405,30 @@ class CatenaryDynamics:
         return Prediction(dt=dt, x1=x1, w_free=static + at(u_free), v_free=at(v_free),
                           G=b * dt * dt * at(Za), H=g * dt * at(Za),
                           _parts=(st, u_hat, v_hat, a0, Za, x1, bt_free, bt_Za))
+
+    def _base_solve(self, st, op, dt, x0, x1, f0, loaded):
+        """The slack-independent part of a step: predictors and S^-1 [F_alpha - M (a_m a) -
+        C v_c - K u_c, unit loads at x1], cached so that trying another set of slack droppers
+        (active-set iteration) costs no solve."""
+        key = (dt, x0.tobytes(), x1.tobytes(), f0.tobytes(), loaded.tobytes())
+        cached = self._base
+        if cached is not None and cached[0] is st.u and cached[1] == key:
+            return cached[2]
+        am, af, g, b = self.am, self.af, self.gamma, self.nb
+        u, v, a = st.u, st.v, st.a
+        u_hat = u + dt * v + dt * dt * (0.5 - b) * a
+        v_hat = v + dt * (1 - g) * a
+        u_c = (1 - af) * u_hat + af * u
+        v_c = (1 - af) * v_hat + af * v
+        cols = np.empty((self.n_dofs, 1 + int(loaded.sum())), order="F")
+        cols[:, 0] = (af * self.load_vector(x0, f0)
+                      - self.M @ (am * a + self.alpha * v_c)
+                      - self.K @ (u_c + self.beta * v_c))
+        for k, xk in enumerate(x1[loaded]):
+            cols[:, k + 1] = self.load_vector([xk], [1.0 - af])
+        out = (u_hat, v_hat, u_c, op.lu.solve(cols))
+        self._base = (st.u, key, out)  # holds st.u: its identity marks the state
+        return out
 
     def commit(self, pred: Prediction, f1, force: bool = False) -> bool:
         """Take the predicted step with end forces f1. Returns False (and leaves the state as it
