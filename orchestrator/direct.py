@@ -22,6 +22,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from .cores import factory
+from .coupling import solve_contact_forces
 
 log = logging.getLogger(__name__)
 
@@ -177,32 +178,20 @@ class DirectRun:
         saved = [p.get_state() for p in pans]
         for attempt in range(8):
             pred = cat.predict(dt, x1, f0, x0)
-            f = f0.copy()
-            for it in range(20):
+
+            def trial(f):
                 w1 = pred.w_free + pred.G @ f
                 wv1 = pred.v_free + pred.H @ f
-                trial = np.empty(len(pans))
+                out = np.empty(len(pans))
                 for k, p in enumerate(pans):
                     p.set_state(saved[k])
                     p.step(dt, float(w0[k]), float(wv0[k]), v, float(w1[k]), float(wv1[k]))
-                    trial[k] = p.contact_force
-                r = f - trial
-                if np.max(np.abs(r)) < 1e-7 * max(1.0, np.max(np.abs(trial))):
-                    break
-                if it > 0:  # secant update of each pantograph's slope dP/dw
-                    dw = w1 - w_prev
-                    ok = np.abs(dw) > 1e-14
-                    slope = np.where(ok, (trial - trial_prev) / np.where(ok, dw, 1.0), slope)
-                w_prev, trial_prev = w1, trial
-                J = np.eye(len(pans)) - slope[:, None] * pred.G
-                f = f - np.linalg.solve(J, r)
-                f = np.where(np.isfinite(f), f, 0.0)
-            else:
-                raise RuntimeError(f"contact force did not converge (residual "
-                                   f"{np.max(np.abs(r)):.3e} N)")
-            f = trial
+                    out[k] = p.contact_force
+                return out
+
+            f, _, slope = solve_contact_forces(trial, f0, pred.G, slope)
             if cat.commit(pred, f, force=attempt == 7):
-                return f, w1, wv1, slope
+                return f, pred.w_free + pred.G @ f, pred.v_free + pred.H @ f, slope
             # a dropper changed state: the catenary updated its guess; redo the step
         raise RuntimeError("dropper states did not settle")
 

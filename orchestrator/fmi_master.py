@@ -27,6 +27,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from .coupling import ContactSolveError, solve_contact_forces
 from .direct import CouplingError, Progress, TimeSeries
 from .fmi_slave import FmuSlave, SlaveError
 
@@ -196,28 +197,26 @@ class FmuRun:
         if self.compliant:
             return self._solve_in_pantographs(t, dt, w0, wv0, w_free, G, f0, v), slope
         saved = [p.get_state() for p in self.pans]
-        f = f0.copy()
+
+        def trial(f):
+            w1 = w_free + G @ f
+            out = np.empty(P)
+            for k, p in enumerate(self.pans):
+                if trial.calls:
+                    p.set_state(saved[k])
+                p.set_real(["wire_height", "wire_velocity", "speed", "wire_height_rate"],
+                           [w0[k], wv0[k], v, (w1[k] - w0[k]) / dt])
+                p.do_step(t, dt)
+                out[k] = p.get_real(["contact_force"])[0]
+            trial.calls += 1
+            return out
+
+        trial.calls = 0
         try:
-            for it in range(20):
-                w1 = w_free + G @ f
-                trial = np.empty(P)
-                for k, p in enumerate(self.pans):
-                    if it:
-                        p.set_state(saved[k])
-                    p.set_real(["wire_height", "wire_velocity", "speed", "wire_height_rate"],
-                               [w0[k], wv0[k], v, (w1[k] - w0[k]) / dt])
-                    p.do_step(t, dt)
-                    trial[k] = p.get_real(["contact_force"])[0]
-                r = f - trial
-                if np.max(np.abs(r)) < 1e-7 * max(1.0, np.max(np.abs(trial))):
-                    return trial, slope
-                if it > 0:
-                    dw = w1 - w_prev
-                    ok = np.abs(dw) > 1e-14
-                    slope = np.where(ok, (trial - trial_prev) / np.where(ok, dw, 1.0), slope)
-                w_prev, trial_prev = w1, trial
-                f = f - np.linalg.solve(np.eye(P) - slope[:, None] * G, r)
-            raise SlaveError(f"contact force did not converge at t = {t:.4f} s", "pantograph")
+            f, _, slope = solve_contact_forces(trial, f0, G, slope)
+            return f, slope
+        except ContactSolveError as exc:
+            raise SlaveError(f"at t = {t:.4f} s: {exc}", "pantograph") from None
         finally:
             for k, p in enumerate(self.pans):
                 p.free_state(saved[k])

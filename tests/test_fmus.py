@@ -551,3 +551,24 @@ def test_fmu_run_of_the_en50318_300_case_agrees_with_the_direct_driver(fmus):
               "max_uplift_at_support_mm"):
         assert a[q] == pytest.approx(b[q], rel=5e-3), q
     assert a["contact_loss_percent"] == b["contact_loss_percent"]
+
+
+def test_master_trial_steps_match_the_pantographs_own_implicit_contact(fmus):
+    """A pantograph FMU without the prediction inputs is coupled by trial steps with rollback
+    (fmi2GetFMUstate / fmi2SetFMUstate); both ways solve the same monolithic step."""
+    from orchestrator.fmi_master import FmuPantograph, FmuRun, FmuRunConfig
+
+    def force(compliant):
+        run = FmuRun(FmuRunConfig(catenary_fmu=fmus["Catenary"],
+                                  catenary_parameters={"line": "en50318-2002"},
+                                  pantographs=(FmuPantograph(fmus["Pantograph"],
+                                                             {"preset": "en50318-2002"}),),
+                                  speed_m_s=SPEED, start_m=30.0, end_m=30.0 + SPEED * 0.3,
+                                  time_step_s=H))
+        run.compliant = compliant
+        try:
+            return run.run().contact_force_N[:, 0]
+        finally:
+            run.close()
+
+    np.testing.assert_allclose(force(False), force(True), atol=1e-4)

@@ -1,0 +1,52 @@
+"""The contact forces of one coupled step: f = P(w_free + G f).
+
+P maps the wire heights at the pantographs' step end to their end-of-step contact forces (trial
+steps of the pantographs); w_free + G f is the catenary's predicted end-of-step wire height.
+Each P_k falls as its wire rises, so h_k(f) = P_k(w(f)) - f_k is decreasing in f_k: Newton's
+method with secant slopes, with each force kept in a bracket [lo_k, hi_k] and bisected when a
+step leaves it (the contact switch makes P piecewise linear, where plain Newton can cycle).
+Shared by the direct driver and the FMU master.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+
+class ContactSolveError(RuntimeError):
+    pass
+
+
+def solve_contact_forces(trial: Callable[[np.ndarray], np.ndarray], f0: np.ndarray,
+                         G: np.ndarray, slope: np.ndarray, rtol: float = 1e-7,
+                         max_iterations: int = 40):
+    """(f, P(w(f)), slope): the end forces, the pantographs' answer at them (equal to f within
+    rtol) and the updated slopes dP/dw. `trial(f)` runs the pantographs' trial steps against
+    w_free + G f and returns their end forces; its last call is at the returned f."""
+    P = f0.size
+    f = np.maximum(f0, 0.0)
+    lo, hi = np.zeros(P), np.full(P, np.inf)
+    w_prev = p_prev = None
+    slope = slope.copy()
+    for _ in range(max_iterations):
+        p = trial(f)
+        r = p - f
+        if np.max(np.abs(r)) <= rtol * max(1.0, float(np.max(np.abs(p)))):
+            return f, p, slope
+        lo = np.where(r > 0, np.maximum(lo, f), lo)
+        hi = np.where(r <= 0, np.minimum(hi, f), hi)
+        w = G @ f
+        if w_prev is not None:
+            dw = w - w_prev
+            ok = np.abs(dw) > 1e-15
+            slope = np.where(ok, (p - p_prev) / np.where(ok, dw, 1.0), slope)
+        w_prev, p_prev = w, p
+        step = np.linalg.solve(np.eye(P) - slope[:, None] * G, r)
+        f_new = f + step
+        outside = ~((f_new > lo) & (f_new < hi))
+        bisect = np.where(np.isfinite(hi), 0.5 * (lo + hi), np.maximum(2.0 * f, f + np.abs(r)))
+        f = np.where(outside, bisect, f_new)
+    raise ContactSolveError(f"contact forces did not converge in {max_iterations} trial steps "
+                            f"(residual {np.max(np.abs(r)):.3e} N)")
