@@ -14,9 +14,9 @@ import logging
 import sys
 from importlib.metadata import entry_points
 
-from . import __version__, fmu_build, run, validate
+from . import __version__, fmu_build, inspect_fmu, run, validate
 
-BUILT_IN = (fmu_build.register, run.register, validate.register)
+BUILT_IN = (fmu_build.register, run.register, validate.register, inspect_fmu.register)
 
 ENTRY_POINT_GROUP = "ocl_cosim.commands"
 

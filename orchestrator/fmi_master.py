@@ -50,14 +50,25 @@ class FmuRunConfig:
     start_m: float
     end_m: float
     time_step_s: float = 1e-3
+    # "auto" (the most accurate the FMUs support), "predicted-implicit", "jacobi",
+    # "gauss-seidel" (inputs held over the step) or "extrapolation" (Jacobi, inputs with slopes)
+    algorithm: str = "auto"
+
+
+ALGORITHMS = ("predicted-implicit", "jacobi", "gauss-seidel", "extrapolation")
 
 
 class FmuRun:
-    def __init__(self, config: FmuRunConfig):
+    def __init__(self, config: FmuRunConfig, slaves=None):
+        """`slaves` = (catenary, [pantographs]) already made (anything with FmuSlave's methods,
+        e.g. a mock in tests); by default FmuSlave instances of the configured FMUs."""
         self.config = config
-        self.cat = FmuSlave(config.catenary_fmu, "catenary")
-        self.pans = [FmuSlave(p.fmu, f"pantograph_{k + 1}")
-                     for k, p in enumerate(config.pantographs)]
+        if slaves is None:
+            self.cat = FmuSlave(config.catenary_fmu, "catenary")
+            self.pans = [FmuSlave(p.fmu, f"pantograph_{k + 1}")
+                         for k, p in enumerate(config.pantographs)]
+        else:
+            self.cat, self.pans = slaves[0], list(slaves[1])
         self.offsets = np.array([p.offset_m for p in config.pantographs], float)
         P = len(self.pans)
         self.slots = [f"pantograph_{k + 1}" for k in range(P)]
@@ -65,11 +76,29 @@ class FmuRun:
         # pantographs that can solve the contact against the catenary's prediction themselves
         self.compliant = all({"wire_height_free", "wire_compliance"} <= set(p.variables)
                              for p in self.pans)
-        for p in self.pans:
-            if not self.compliant and not p.can_get_set_state:
-                raise SlaveError(f"{p.path}: the predicted-implicit master needs either the "
-                                 "inputs wire_height_free and wire_compliance or "
-                                 "canGetAndSetFMUstate for trial steps", p.name)
+        self.algorithm, self.algorithm_reason = self._choose_algorithm(config.algorithm)
+
+    def _choose_algorithm(self, asked: str) -> tuple[str, str]:
+        """The algorithm to run and why: predicted-implicit needs the catenary's prediction
+        outputs and pantographs that either take the prediction or can roll back."""
+        if asked not in ("auto", *ALGORITHMS):
+            raise ValueError(f"algorithm: expected auto or one of {', '.join(ALGORITHMS)}, "
+                             f"got {asked!r}")
+        predicts = "pantograph_1.wire_height_free" in self.cat.variables
+        trials = all(p.can_get_set_state for p in self.pans)
+        implicit_ok = predicts and (self.compliant or trials)
+        if asked == "predicted-implicit" and not implicit_ok:
+            raise SlaveError("predicted-implicit coupling needs the catenary's prediction "
+                             "outputs and pantographs with the inputs wire_height_free and "
+                             "wire_compliance or with canGetAndSetFMUstate", "master")
+        if asked != "auto":
+            return asked, "asked for"
+        if implicit_ok:
+            how = ("the pantographs solve the contact against it" if self.compliant
+                   else "trial steps of the pantographs with rollback")
+            return "predicted-implicit", f"the catenary predicts its step and {how}"
+        return "extrapolation", ("the FMUs do not support implicit coupling: inputs are "
+                                 "extrapolated linearly over each step")
 
     def positions(self, step: int) -> np.ndarray:
         c = self.config
@@ -144,12 +173,15 @@ class FmuRun:
                      + [f"support_{j + 1}.uplift" for j in range(self.n_supports)])
         T = n_steps + 1
         ts = TimeSeries.allocate(T, P, sup_x, dt, {"time_step_s": dt, "speed_m_s": v,
-                                                   "master": "predicted-implicit"})
+                                                   "master": self.algorithm,
+                                                   "master_reason": self.algorithm_reason})
         vals = np.array(self.cat.get_real(out_names))
         set_cat = self.cat.fast(self._catenary_inputs(x, f, np.zeros(P))[0])[0]
         get_cat = self.cat.fast(out_names)[1]
         self._record(ts, 0, x, f, vals)
         slope = np.zeros(P)
+        extrapolate = self.algorithm == "extrapolation"
+        prev, f_prev = vals, f  # the first step has no slope to extrapolate with
         t0 = time.perf_counter()
         report = Progress(progress, T)
         positions = self.positions(np.arange(T)[:, None])  # (T, P), from the integer clock
@@ -157,9 +189,17 @@ class FmuRun:
             t = (i - 1) * dt
             x1 = positions[i]
             try:
-                f1, slope = self._solve_contact(t, dt, vals, f, slope, v)
-                rate = (f1 - f) / dt
+                if self.algorithm == "predicted-implicit":
+                    f1, slope = self._solve_contact(t, dt, vals, f, slope, v)
+                    rate = (f1 - f) / dt
+                elif self.algorithm == "gauss-seidel":
+                    rate = np.zeros(P)
+                else:  # Jacobi: the pantographs step on the wire as it was at the step start
+                    w_rate = (vals[:P] - prev[:P]) / dt if extrapolate else np.zeros(P)
+                    f1 = self._step_pantographs(t, dt, vals[:P], vals[P:2 * P], w_rate, v)
+                    rate = (f - f_prev) / dt if extrapolate else np.zeros(P)
                 cat_in = [val for k in range(P) for val in (x[k], v, f[k], rate[k])]
+                prev, f_prev = vals, f
                 try:
                     set_cat(cat_in)
                     self.cat.raw_step(t, dt)
@@ -168,6 +208,8 @@ class FmuRun:
                     raise
                 except Exception as exc:
                     raise self.cat.error(f"step at t = {t:.6f} s", exc) from None
+                if self.algorithm == "gauss-seidel":  # then on the wire as it is at the end
+                    f1 = self._step_pantographs(t, dt, vals[:P], vals[P:2 * P], np.zeros(P), v)
                 if not math.isfinite(float(vals.sum()) + float(f1.sum())):
                     raise SlaveError(f"non-finite output at t = {i * dt:.4f} s", "catenary",
                                      self.cat.last_log_lines())
@@ -185,7 +227,7 @@ class FmuRun:
         ts.x_m[i] = x
         ts.contact_force_N[i] = f
         ts.wire_height_m[i] = vals[:P]
-        if i == 0 or not self.compliant:
+        if i == 0 or (self.algorithm == "predicted-implicit" and not self.compliant):
             self._heads = [p.get_real(["head_height"])[0] for p in self.pans]
         ts.head_height_m[i] = self._heads
         ts.support_uplift_m[i] = vals[3 * P + P * P:]
@@ -220,6 +262,17 @@ class FmuRun:
         finally:
             for k, p in enumerate(self.pans):
                 p.free_state(saved[k])
+
+    def _step_pantographs(self, t, dt, w, wv, w_rate, v):
+        """An explicit step of every pantograph: the wire height given at the step start with
+        a rate over the step (0: held)."""
+        f = np.empty(len(self.pans))
+        for k, p in enumerate(self.pans):
+            p.set_real(["wire_height", "wire_velocity", "speed", "wire_height_rate"],
+                       [w[k], wv[k], v, w_rate[k]])
+            p.do_step(t, dt)
+            f[k], self._heads[k] = p.get_real(["contact_force", "head_height"])
+        return f
 
     def _solve_in_pantographs(self, t, dt, w0, wv0, w_free, G, f0, v):
         """Pantograph FMUs that take the wire's prediction (`wire_height_free`,

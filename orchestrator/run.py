@@ -303,7 +303,7 @@ def run_fmu_driver(scenario: Scenario, fmus: Mapping[str, Path], progress=None) 
                           catenary_parameters=fmu_catenary_parameters(scenario),
                           pantographs=pans, speed_m_s=scenario.speed_m_s,
                           start_m=scenario.start_m, end_m=scenario.end_m,
-                          time_step_s=scenario.time_step_s)
+                          time_step_s=scenario.time_step_s, algorithm=scenario.algorithm)
     record = {"fmu_parameters": {"catenary": dict(config.catenary_parameters),
                                  "pantographs": [dict(p.parameters) for p in pans]}}
     try:
@@ -537,6 +537,9 @@ def print_table(scenario: Scenario, metrics: list[dict], record: dict) -> None:
     print(f"\n{scenario.name}: {scenario.speed_km_h:g} km/h, driver {record['driver']} "
           f"(master {record.get('master')}), {sim:.3f} s simulated in {wall:.2f} s "
           f"(real-time factor {sim / wall:.2f})")
+    reason = record.get("driver_info", {}).get("master_reason")
+    if reason:
+        print(f"coupling: {record.get('master')}, because {reason}")
     for k, m in enumerate(metrics):
         pan = scenario.pantographs[k]
         vc = f", v/c = {m['v_over_c']:.3f}" if math.isfinite(m.get("v_over_c", math.nan)) else ""

@@ -9,7 +9,8 @@ what was expected (`ScenarioError`).
     [line]        preset = "en50318-2002" | file = "my-line.toml"; presag_per_mille,
                   contact_wire_tension_N, messenger_wire_tension_N (0 = the line's)
     [[pantograph]] preset = "..."; offset_m; any pantograph parameter to override
-    [run]         speed_km_h; start_m; end_m; time_step_s; element_length_m; rho_inf
+    [run]         speed_km_h; start_m; end_m; time_step_s; element_length_m; rho_inf;
+                  algorithm (auto | predicted-implicit | jacobi | gauss-seidel | extrapolation)
     [evaluation]  spans = [5, 6] (1-based, inclusive); cutoff_hz = 20
     [sources]     "section.key" = "status: where the value comes from"
 """
@@ -45,6 +46,7 @@ class Scenario:
     time_step_s: float
     evaluation_spans: tuple[int, int]
     cutoff_hz: float
+    algorithm: str = "auto"  # the FMU master's coupling algorithm
     sources: Mapping[str, str] = field(default_factory=dict)
     data: Mapping[str, Any] = field(default_factory=dict)  # as read, for the run record
 
@@ -55,7 +57,9 @@ class Scenario:
 
 _LINE_KEYS = {"preset", "file", "presag_per_mille", "contact_wire_tension_N",
               "messenger_wire_tension_N"}
-_RUN_KEYS = {"speed_km_h", "start_m", "end_m", "time_step_s", "element_length_m", "rho_inf"}
+_RUN_KEYS = {"speed_km_h", "start_m", "end_m", "time_step_s", "element_length_m", "rho_inf",
+             "algorithm"}
+ALGORITHM_NAMES = ("auto", "predicted-implicit", "jacobi", "gauss-seidel", "extrapolation")
 _EVAL_KEYS = {"spans", "cutoff_hz"}
 
 
@@ -140,6 +144,10 @@ def parse_scenario(data: Mapping[str, Any], origin: str = "<memory>",
         catenary["element_length_m"] = number("run", run, "element_length_m", positive=True)
     if "rho_inf" in run:
         catenary["rho_inf"] = number("run", run, "rho_inf", nonneg=True)
+    algorithm = run.get("algorithm", "auto")
+    if algorithm not in ALGORITHM_NAMES:
+        p.append(f"run.algorithm: expected one of {', '.join(ALGORITHM_NAMES)}, got "
+                 f"{algorithm!r}")
     if start is not None and end is not None and not end > start:
         p.append(f"run.end_m: expected a position beyond start_m ({start:g} m), got {end:g}")
 
@@ -186,5 +194,5 @@ def parse_scenario(data: Mapping[str, Any], origin: str = "<memory>",
         raise ScenarioError(origin, p)
     return Scenario(name=name, origin=origin, catenary=catenary, pantographs=tuple(pantographs),
                     speed_m_s=speed / 3.6, start_m=start, end_m=end, time_step_s=dt,
-                    evaluation_spans=(spans[0], spans[1]), cutoff_hz=cutoff,
+                    evaluation_spans=(spans[0], spans[1]), cutoff_hz=cutoff, algorithm=algorithm,
                     sources=dict(sources), data=dict(data))

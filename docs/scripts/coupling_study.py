@@ -1,0 +1,59 @@
+"""Coupling accuracy of the FMU master's algorithms: EN 50318, 300 km/h, spans 5-6.
+
+For each algorithm and macro step, the contact-force standard deviation through Catenary.fmu +
+Pantograph.fmu, against the converged value of the direct driver (0.25 ms steps). The catenary
+integrates with time_step = the macro step for predicted-implicit (its prediction is for one
+macro step) and min(macro step, 1 ms) for the explicit algorithms. Prints a markdown table.
+
+    python docs/scripts/coupling_study.py
+"""
+
+import tempfile
+from pathlib import Path
+
+from orchestrator.direct import DirectRunConfig, PantographSlot, run_direct
+from orchestrator.evaluation import evaluate
+from orchestrator.fmi_master import ALGORITHMS, FmuPantograph, FmuRunConfig, run_fmus
+from orchestrator.fmu_build import build_fmus
+
+V = 300 / 3.6
+STEPS_MS = (0.5, 1.0, 2.0, 5.0)
+
+
+def main():
+    fmus = build_fmus(Path(tempfile.mkdtemp(prefix="ocl-coupling-")))
+    common = dict(speed_m_s=V, start_m=30.0, end_m=570.0)
+    ref = run_direct(DirectRunConfig(catenary={"line": "en50318-2002", "element_length_m": 1.0},
+                                     pantographs=(PantographSlot({"preset": "en50318-2002"}),),
+                                     time_step_s=2.5e-4, **common))
+    converged = evaluate(ref, (5, 6), 20.0, V)[0]["std"]
+    rows = {}
+    for algo in ALGORITHMS:
+        for h_ms in STEPS_MS:
+            h = h_ms * 1e-3
+            integ = h if algo == "predicted-implicit" else min(h, 1e-3)
+            try:
+                ts = run_fmus(FmuRunConfig(
+                    catenary_fmu=fmus["Catenary"],
+                    catenary_parameters={"line": "en50318-2002", "element_length": 1.0,
+                                         "time_step": integ},
+                    pantographs=(FmuPantograph(fmus["Pantograph"], {"preset": "en50318-2002"}),),
+                    time_step_s=h, algorithm=algo, **common))
+                rows[algo, h_ms] = evaluate(ts, (5, 6), 20.0, V)[0]["std"]
+            except Exception as exc:  # an unstable scheme: say so in the table
+                rows[algo, h_ms] = f"failed ({type(exc).__name__})"
+            print(algo, h_ms, rows[algo, h_ms], flush=True)
+    print(f"\nconverged std (direct driver, 0.25 ms): {converged:.3f} N\n")
+    print("| algorithm | " + " | ".join(f"{h:g} ms" for h in STEPS_MS) + " |")
+    print("|---|" + "---|" * len(STEPS_MS))
+    for algo in ALGORITHMS:
+        cells = []
+        for h_ms in STEPS_MS:
+            v = rows[algo, h_ms]
+            cells.append(f"{v:.2f} ({(v / converged - 1) * 100:+.1f} %)" if isinstance(v, float)
+                         else v)
+        print(f"| {algo} | " + " | ".join(cells) + " |")
+
+
+if __name__ == "__main__":
+    main()
