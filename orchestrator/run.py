@@ -52,7 +52,7 @@ import numpy as np
 from . import __version__
 from .direct import CouplingError, DirectRunConfig, TimeSeries, pantograph_slots, run_direct
 from .evaluation import evaluate, evaluation_section
-from .scenario import Scenario, ScenarioError, parse_scenario
+from .scenario import Scenario, ScenarioError, parse_scenario, read_scenario_data
 from .validate import QUANTITIES, _progress
 
 log = logging.getLogger(__name__)
@@ -134,16 +134,7 @@ def load_run_scenario(path: str | os.PathLike, overrides: Sequence[str] = ()) ->
     """The scenario of a file with the overrides applied, and its data as run. Raises
     ScenarioError (file, TOML, values, pantograph keys) or SetError."""
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ScenarioError(str(path), ["no such file"]) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(str(path), [f"not valid TOML: {exc}"]) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(str(path), [f"cannot be read: {getattr(exc, 'strerror', '') or exc}"]
-                            ) from None
-    data = apply_overrides(data, overrides)
+    data = apply_overrides(read_scenario_data(path), overrides)
     origin = f"{path} (with --set {' '.join(overrides)})" if overrides else str(path)
     try:
         scenario = parse_scenario(data, origin=str(path), base_dir=path.resolve().parent)

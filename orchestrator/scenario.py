@@ -65,15 +65,21 @@ _EVAL_KEYS = {"spans", "cutoff_hz"}
 
 def load_scenario(path: str | Path) -> Scenario:
     path = Path(path)
+    return parse_scenario(read_scenario_data(path), origin=str(path), base_dir=path.parent)
+
+
+def read_scenario_data(path: str | Path) -> dict:
+    """A scenario file's TOML data; a missing, unreadable or malformed file is a ScenarioError."""
+    path = Path(path)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        return tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ScenarioError(str(path), ["no such file"]) from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(str(path), [f"not valid TOML: {exc}"]) from None
-    except OSError as exc:
-        raise ScenarioError(str(path), [f"cannot be read: {exc.strerror or exc}"]) from None
-    return parse_scenario(data, origin=str(path), base_dir=path.parent)
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(str(path), [f"cannot be read: {getattr(exc, 'strerror', '') or exc}"]
+                            ) from None
 
 
 def parse_scenario(data: Mapping[str, Any], origin: str = "<memory>",
