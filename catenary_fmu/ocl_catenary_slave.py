@@ -168,7 +168,7 @@ class Catenary(Fmi2Slave):
         self._compliance = np.zeros((K, K))
         self._n_supports = np.zeros(1, dtype=np.int64)
         self._support_x, self._uplift = np.zeros(S), np.zeros(S)
-        self._calculated = np.zeros(2)  # line length, nominal contact-wire height
+        self._calculated = np.zeros(3)  # line length, nominal contact-wire height, wave speed
         self._declare_parameters()
         self._declare_slots()
         self._declare_supports()
@@ -206,7 +206,10 @@ class Catenary(Fmi2Slave):
         for name, index, unit, description in (
                 ("line_length", 0, "m", "Length of the line from its first to its last support"),
                 ("nominal_contact_wire_height", 1, "m",
-                 "Design contact-wire height at the supports (a pantograph's working height)")):
+                 "Design contact-wire height at the supports (a pantograph's working height)"),
+                ("contact_wire_wave_speed", 2, "m/s",
+                 "Transverse wave speed of the contact wire, sqrt(T / m'); v / c bounds what "
+                 "a line can carry")):
             self.register_variable(_Real(
                 name, causality=Fmi2Causality.calculatedParameter,
                 variability=Fmi2Variability.fixed, initial=Fmi2Initial.calculated,
@@ -315,7 +318,9 @@ class Catenary(Fmi2Slave):
         self._n_supports[0] = used
         self._support_x[:] = 0.0
         self._support_x[:used] = support_x[:used]
-        self._calculated[:] = (info["length_m"], info["contact_wire_height_m"])
+        self._calculated[:] = (info["length_m"], info["contact_wire_height_m"],
+                               math.sqrt(info["contact_wire_tension_N"]
+                                         / info["contact_wire_mass_kg_per_m"]))
         return self._stepper
 
     def _static_start(self):

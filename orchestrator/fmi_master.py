@@ -172,9 +172,11 @@ class FmuRun:
                      + [f"{s}.compliance_{j + 1}" for s in self.slots for j in range(P)]
                      + [f"support_{j + 1}.uplift" for j in range(self.n_supports)])
         T = n_steps + 1
-        ts = TimeSeries.allocate(T, P, sup_x, dt, {"time_step_s": dt, "speed_m_s": v,
-                                                   "master": self.algorithm,
-                                                   "master_reason": self.algorithm_reason})
+        info = {"time_step_s": dt, "speed_m_s": v, "master": self.algorithm,
+                "master_reason": self.algorithm_reason}
+        if "contact_wire_wave_speed" in self.cat.variables:
+            info["wave_speed_m_s"] = self.cat.get_real(["contact_wire_wave_speed"])[0]
+        ts = TimeSeries.allocate(T, P, sup_x, dt, info)
         vals = np.array(self.cat.get_real(out_names))
         set_cat = self.cat.fast(self._catenary_inputs(x, f, np.zeros(P))[0])[0]
         get_cat = self.cat.fast(out_names)[1]
