@@ -228,3 +228,19 @@ def test_a_coupling_error_keeps_what_was_recorded(runs, tmp_path, monkeypatch):
     assert record["status"] == "failed" and "dropper states" in record["error"]
     assert len(pd.read_csv(tmp_path / "timeseries.csv")) == 5
     assert not (tmp_path / "metrics.json").exists()
+
+
+@pytest.mark.parametrize("path", sorted((Path(__file__).resolve().parents[1] / "scenarios")
+                                        .glob("*.toml")), ids=lambda p: p.stem)
+def test_every_shipped_scenario_loads_and_cites_a_source_for_every_value(path):
+    """Every physical or run parameter a shipped scenario sets says where its value came from."""
+    from orchestrator.scenario import STATUSES, load_scenario, read_scenario_data
+    load_scenario(path)
+    data = read_scenario_data(path)
+    sources = data.get("sources", {})
+    keys = [f"{section}.{key}" for section in ("line", "run", "evaluation")
+            for key in data.get(section, {})]
+    keys += [f"pantograph.{key}" for pan in data.get("pantograph", []) for key in pan]
+    for key in keys:
+        assert key in sources, f"{path.name}: {key} has no source"
+        assert sources[key].split(":")[0] in STATUSES
