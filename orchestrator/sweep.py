@@ -1,0 +1,272 @@
+"""`ocl-cosim sweep SWEEP.toml [--out DIR] [--workers N] [--scheduler ADDRESS]`: a grid of runs.
+
+A sweep file names a base scenario and axes, each a scenario key (the `--set` syntax of `run`)
+with a list of values; the grid is their product::
+
+    [sweep]
+    name = "presag-study"
+    base = "../scenarios/seed-base-330.toml"   # relative to this file
+    driver = "direct"                          # or "fmu" (default)
+    [axes]
+    "run.speed_km_h" = [200.0, 250.0, 300.0]
+    "line.presag_per_mille" = [0.0, 0.2, 0.5]
+
+Each run is stored in DIR/runs/<key>.json the moment it finishes (key: a hash of the base
+scenario's text, the driver and the run's overrides), so a sweep that is killed and started
+again skips every finished run and loses none. At the end DIR/results.csv and .parquet hold one
+row per run (axes values, statistics of each pantograph, status, wall time). Runs go to a local
+process pool (--workers, default the CPU count) or to a dask.distributed scheduler
+(--scheduler tcp://HOST:8786; see docs/sweeps.md).
+
+Call order: `load_sweep(path)` -> `Sweep` -> `run_sweep(sweep, out, workers)` -> table.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import os
+import sys
+import time
+import tomllib
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+from .scenario import ScenarioError
+
+QUANTITIES = ("mean", "std", "statistical_max", "statistical_min", "actual_max", "actual_min",
+              "max_uplift_at_support_mm", "contact_loss_percent")
+
+
+class SweepError(ValueError):
+    pass
+
+
+@dataclass(frozen=True)
+class Sweep:
+    name: str
+    origin: str
+    base: Path
+    driver: str
+    axes: tuple[tuple[str, tuple[Any, ...]], ...]
+
+    def points(self) -> list[tuple[str, ...]]:
+        """Every run of the grid as its list of `--set` overrides."""
+        keys = [k for k, _ in self.axes]
+        return [tuple(f"{k}={_toml(v)}" for k, v in zip(keys, combo))
+                for combo in itertools.product(*(vals for _, vals in self.axes))]
+
+    def key(self, overrides: Sequence[str]) -> str:
+        h = hashlib.sha256()
+        h.update(self.base.read_bytes())
+        h.update(self.driver.encode())
+        for o in overrides:
+            h.update(b"\0" + o.encode())
+        return h.hexdigest()[:20]
+
+
+def _toml(value) -> str:
+    if isinstance(value, str):
+        return json.dumps(value)  # a TOML basic string
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return repr(value)
+
+
+def load_sweep(path: str | os.PathLike) -> Sweep:
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise SweepError(f"{path}: no such file") from None
+    except (tomllib.TOMLDecodeError, OSError, UnicodeDecodeError) as exc:
+        raise SweepError(f"{path}: cannot be read as TOML: {exc}") from None
+    problems = []
+    for section in data:
+        if section not in ("sweep", "axes"):
+            problems.append(f"[{section}]: unknown section (expected sweep, axes)")
+    meta = data.get("sweep", {})
+    for key in meta:
+        if key not in ("name", "base", "driver"):
+            problems.append(f"sweep.{key}: unknown key (expected name, base, driver)")
+    base = meta.get("base")
+    base_path = None
+    if not isinstance(base, str):
+        problems.append("sweep.base: expected the path of the base scenario file")
+    else:
+        base_path = (path.parent / base).resolve()
+        if not base_path.exists():
+            problems.append(f"sweep.base: {base!r} does not exist (relative to {path.parent})")
+    driver = meta.get("driver", "fmu")
+    if driver not in ("fmu", "direct"):
+        problems.append(f"sweep.driver: expected fmu or direct, got {driver!r}")
+    axes = []
+    raw = data.get("axes", {})
+    if not isinstance(raw, dict) or not raw:
+        problems.append("[axes]: expected at least one \"scenario.key\" = [values]")
+        raw = {}
+    for key, values in raw.items():
+        if not isinstance(values, list) or not values:
+            problems.append(f"axes.\"{key}\": expected a non-empty list of values")
+            continue
+        axes.append((key, tuple(values)))
+    if problems:
+        raise SweepError(f"invalid sweep {path}:\n" + "\n".join(f"  - {p}" for p in problems))
+    sweep = Sweep(name=str(meta.get("name", path.stem)), origin=str(path), base=base_path,
+                  driver=driver, axes=tuple(axes))
+    # every point must make a valid scenario: check them all before anything runs
+    from .run import SetError, load_run_scenario
+    bad = []
+    for overrides in sweep.points():
+        try:
+            load_run_scenario(base_path, overrides)
+        except (ScenarioError, SetError) as exc:
+            bad.append(f"{' '.join(overrides)}: {exc}")
+    if bad:
+        raise SweepError(f"invalid sweep {path}: {len(bad)} of {len(sweep.points())} runs are "
+                         "not valid scenarios:\n" + "\n".join(f"  - {b}" for b in bad[:10]))
+    return sweep
+
+
+def run_point(base: str, driver: str, overrides: tuple[str, ...], fmus: dict | None,
+              result_path: str) -> dict:
+    """One run of the grid (in a worker): scenario, driver, statistics, stored at once."""
+    from .evaluation import evaluate
+    from .run import InputError, load_run_scenario, run_direct_driver, run_fmu_driver
+
+    t0 = time.perf_counter()
+    row: dict[str, Any] = {"overrides": list(overrides)}
+    try:
+        scenario, _ = load_run_scenario(base, overrides)
+        outcome = (run_direct_driver(scenario) if driver == "direct"
+                   else run_fmu_driver(scenario, {k: Path(v) for k, v in fmus.items()}))
+        if outcome.error:
+            row.update(status="failed", error=outcome.error)
+        else:
+            metrics = evaluate(outcome.ts, scenario.evaluation_spans, scenario.cutoff_hz,
+                               scenario.speed_m_s)
+            row.update(status="ok", metrics=metrics)
+    except (InputError, ScenarioError, ValueError) as exc:
+        row.update(status="failed", error=str(exc))
+    row["wall_time_s"] = time.perf_counter() - t0
+    tmp = Path(result_path).with_suffix(".tmp")
+    tmp.write_text(json.dumps(row, default=float))
+    tmp.replace(result_path)  # atomic: a killed sweep never leaves half a result
+    return row
+
+
+def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, scheduler: str | None = None,
+              say=print) -> list[dict]:
+    runs_dir = out / "runs"
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    points = sweep.points()
+    todo, rows = [], {}
+    for overrides in points:
+        path = runs_dir / f"{sweep.key(overrides)}.json"
+        if path.exists():
+            rows[overrides] = json.loads(path.read_text())
+        else:
+            todo.append((overrides, str(path)))
+    say(f"sweep {sweep.name}: {len(points)} runs, {len(points) - len(todo)} already done, "
+        f"{len(todo)} to run", file=sys.stderr)
+    fmus = None
+    if todo and sweep.driver == "fmu":
+        from .run import fmu_dir, prepare_fmus
+        n_pans = 1
+        fmus = {k: str(v) for k, v in prepare_fmus(fmu_dir(), n_pans,
+                                                   say=lambda m: say(m, file=sys.stderr)).items()}
+    done = 0
+    t0 = time.perf_counter()
+
+    def report(overrides, row):
+        nonlocal done
+        done += 1
+        rows[overrides] = row
+        std = row.get("metrics", [{}])[0].get("std") if row.get("status") == "ok" else None
+        say(f"  [{done}/{len(todo)}] {' '.join(overrides)}: "
+            + (f"std {std:.2f} N" if std is not None else row.get("error", "failed")),
+            file=sys.stderr)
+
+    if scheduler:
+        try:
+            from distributed import Client
+        except ImportError:
+            raise SweepError("--scheduler needs dask.distributed: pip install "
+                             "'dask[distributed]'") from None
+        client = Client(scheduler)
+        futures = {client.submit(run_point, str(sweep.base), sweep.driver, o, fmus, p,
+                                 pure=False): o for o, p in todo}
+        from distributed import as_completed as dask_completed
+        for fut in dask_completed(futures):
+            report(futures[fut], fut.result())
+    elif todo:
+        with ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
+            futures = {pool.submit(run_point, str(sweep.base), sweep.driver, o, fmus, p): o
+                       for o, p in todo}
+            for fut in as_completed(futures):
+                report(futures[fut], fut.result())
+    wall = time.perf_counter() - t0
+    table = [rows[o] for o in points]
+    write_table(sweep, table, out)
+    say(f"sweep {sweep.name}: {len(todo)} runs in {wall:.1f} s; results in {out}",
+        file=sys.stderr)
+    return table
+
+
+def write_table(sweep: Sweep, rows: list[dict], out: Path) -> None:
+    import pandas as pd
+
+    records = []
+    keys = [k for k, _ in sweep.axes]
+    for row in rows:
+        rec: dict[str, Any] = {}
+        for key, text in zip(keys, row["overrides"]):
+            value = text.split("=", 1)[1]
+            rec[key] = tomllib.loads(f"v = {value}")["v"]
+        rec["status"] = row.get("status")
+        for k, m in enumerate(row.get("metrics") or []):
+            for q in QUANTITIES:
+                rec[f"{q}_{k + 1}" if k else q] = m.get(q, math.nan)
+        rec["error"] = row.get("error", "")
+        rec["wall_time_s"] = row.get("wall_time_s")
+        records.append(rec)
+    frame = pd.DataFrame.from_records(records)
+    frame.to_csv(out / "results.csv", index=False)
+    frame.to_parquet(out / "results.parquet", index=False)
+
+
+def register(sub) -> None:
+    p = sub.add_parser("sweep", help="a grid of runs in parallel, resumable, one result table",
+                       description=__doc__.split("\n\n")[0])
+    p.add_argument("sweep", help="sweep file (TOML)")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="results folder (default results/sweep-NAME)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="local worker processes (default: the number of CPUs)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="a dask.distributed scheduler to run on instead (tcp://host:8786)")
+    p.set_defaults(handler=main)
+
+
+def main(args) -> int:
+    if args.workers is not None and args.workers < 1:
+        print(f"error: --workers: expected at least 1, got {args.workers}", file=sys.stderr)
+        return 2
+    try:
+        sweep = load_sweep(args.sweep)
+    except SweepError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.out or f"results/sweep-{sweep.name}")
+    try:
+        rows = run_sweep(sweep, out, args.workers, args.scheduler)
+    except SweepError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    failed = [r for r in rows if r.get("status") != "ok"]
+    print(f"{len(rows) - len(failed)} of {len(rows)} runs ok; table: {out / 'results.csv'}")
+    return 0 if not failed else 1

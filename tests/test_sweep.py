@@ -1,0 +1,94 @@
+"""Sweeps: the grid, parallel runs, resumption after a kill, one result table."""
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from orchestrator.cli import main
+from orchestrator.sweep import SweepError, load_sweep
+
+BASE = """
+[line]
+preset = "en50318-2002"
+[[pantograph]]
+preset = "en50318-2002"
+[run]
+speed_km_h = 300.0
+start_m = 55.0
+end_m = 125.0
+element_length_m = 1.0
+[evaluation]
+spans = [2, 2]
+"""
+
+
+def write_sweep(tmp_path, axes, name="t"):
+    (tmp_path / "base.toml").write_text(BASE)
+    path = tmp_path / "sweep.toml"
+    path.write_text(textwrap.dedent(f"""
+        [sweep]
+        name = "{name}"
+        base = "base.toml"
+        driver = "direct"
+        [axes]
+    """) + axes)
+    return path
+
+
+def test_grid_runs_in_parallel_into_one_table(tmp_path, capsys):
+    path = write_sweep(tmp_path, '"run.speed_km_h" = [250.0, 300.0]\n'
+                                 '"line.presag_per_mille" = [0.0, 0.5]\n')
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out"), "--workers", "2"]) == 0
+    table = pd.read_parquet(tmp_path / "out" / "results.parquet")
+    assert len(table) == 4 and set(table["status"]) == {"ok"}
+    assert sorted(zip(table["run.speed_km_h"], table["line.presag_per_mille"])) == [
+        (250.0, 0.0), (250.0, 0.5), (300.0, 0.0), (300.0, 0.5)]
+    assert (table["std"] > 10).all()
+    # a second start finds everything done and recomputes nothing
+    stamps = {p: p.stat().st_mtime_ns for p in (tmp_path / "out" / "runs").glob("*.json")}
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 0
+    assert "4 already done, 0 to run" in capsys.readouterr().err
+    assert stamps == {p: p.stat().st_mtime_ns for p in (tmp_path / "out" / "runs").glob("*.json")}
+
+
+def test_a_killed_sweep_resumes_without_recomputing_or_losing_runs(tmp_path):
+    path = write_sweep(tmp_path, '"run.speed_km_h" = [200.0, 220.0, 240.0, 260.0, 280.0, 300.0]\n')
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "sweep", str(path),
+                             "--out", str(out), "--workers", "1"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list((out / "runs").glob("*.json"))) < 2:
+        time.sleep(0.1)
+    os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its worker, mid-way
+    proc.wait()
+    finished = {p: p.stat().st_mtime_ns for p in (out / "runs").glob("*.json")}
+    assert 2 <= len(finished) < 6
+    assert main(["sweep", str(path), "--out", str(out), "--workers", "2"]) == 0
+    for p, stamp in finished.items():
+        assert p.stat().st_mtime_ns == stamp  # nothing that had finished was recomputed
+    table = pd.read_csv(out / "results.csv")
+    assert len(table) == 6 and set(table["status"]) == {"ok"}
+
+
+@pytest.mark.parametrize("axes, message", [
+    ('"run.speed_km_h" = []\n', "non-empty list"),
+    ('"run.speed_kmh" = [250.0]\n', "not valid scenarios"),
+    ('"run.speed_km_h" = [-5.0]\n', "not valid scenarios"),
+])
+def test_bad_sweeps_are_refused_before_anything_runs(tmp_path, axes, message):
+    with pytest.raises(SweepError, match=message):
+        load_sweep(write_sweep(tmp_path, axes))
+
+
+def test_bad_sweep_on_the_command_line(tmp_path, capsys):
+    assert main(["sweep", str(tmp_path / "nope.toml")]) == 2
+    assert "no such file" in capsys.readouterr().err
