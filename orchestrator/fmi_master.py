@@ -30,6 +30,7 @@ import numpy as np
 from .coupling import ContactSolveError, solve_contact_forces
 from .direct import CouplingError, Progress, TimeSeries
 from .fmi_slave import FmuSlave, SlaveError
+from .mapped_slave import MappedSlave, check_mappings
 
 log = logging.getLogger(__name__)
 
@@ -39,6 +40,9 @@ class FmuPantograph:
     fmu: Path
     parameters: Mapping[str, Any] = field(default_factory=dict)
     offset_m: float = 0.0
+    # a vendor FMU: {role (wire_height, contact_force, ...): the FMU's variable name}; the FMU is
+    # checked against the pantograph role and run behind its roles (mapped_slave.MappedSlave)
+    mapping: Mapping[str, str] | None = None
 
 
 @dataclass(frozen=True)
@@ -64,8 +68,11 @@ class FmuRun:
         e.g. a mock in tests); by default FmuSlave instances of the configured FMUs."""
         self.config = config
         if slaves is None:
+            checks = check_mappings(config.pantographs)  # every problem, before anything runs
             self.cat = FmuSlave(config.catenary_fmu, "catenary")
-            self.pans = [FmuSlave(p.fmu, f"pantograph_{k + 1}")
+            self.pans = [FmuSlave(p.fmu, f"pantograph_{k + 1}") if checks[k] is None
+                         else MappedSlave(FmuSlave(p.fmu, f"pantograph_{k + 1}"),
+                                          checks[k].mapping, checks[k].conversions)
                          for k, p in enumerate(config.pantographs)]
         else:
             self.cat, self.pans = slaves[0], list(slaves[1])

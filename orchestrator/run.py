@@ -18,6 +18,13 @@ FMUs: `Catenary.fmu` and `Pantograph.fmu` in the folder given by `--fmu-dir`, el
 environment variable `OCL_COSIM_FMU_DIR`, else `fmus/` at the repository root. They are built
 there first when missing or stale (`fmu_build.fmu_is_stale`).
 
+Vendor pantographs: a [[pantograph]] table with `fmu = "Vendor.fmu"` (relative to the scenario
+file), `map = { wire_height = "z_wire", ... }` (role -> the FMU's variable) and `parameters =
+{ ... }` (the FMU's own parameters, passed as they are) instead of `preset` runs that FMU behind
+its roles (`mapped_slave.py`): it is checked against the pantograph role before the run (every
+problem listed, exit code 2), and run.json records its path, checksum and map under
+`vendor_pantographs`. The direct driver has the built-in models only (exit code 2).
+
 Files written to --out (default results/<scenario name>/): timeseries.csv and
 timeseries.parquet (time_s; per pantograph k: x_k_m, contact_force_k_N, head_height_k_m,
 wire_height_k_m; per support j: support_j_uplift_m), metrics.json, run.json (the scenario as
@@ -71,6 +78,7 @@ _CHAIN = {"masses_kg": "mass", "stiffness_N_per_m": "stiffness", "damping_Ns_per
 _SCALARS = {"static_force_N": "static_force", "contact_stiffness_N_per_m": "contact_stiffness",
             "max_substep_s": "max_substep"}
 PANTOGRAPH_KEYS = ("preset", *_CHAIN, *_SCALARS, "aero_coefficients", "aero_mass_index")
+VENDOR_KEYS = ("fmu", "map", "parameters", "offset_m")  # a vendor FMU pantograph
 
 
 class SetError(ValueError):
@@ -155,6 +163,8 @@ def _is_number(v) -> bool:
 def pantograph_problems(table: Mapping[str, Any], where: str) -> list[str]:
     """What the run cannot use in a scenario pantograph table (keys and shapes; the model
     checks the values' ranges)."""
+    if "fmu" in table:
+        return vendor_pantograph_problems(table, where)
     p = []
     for key in table:
         if key != "offset_m" and key not in PANTOGRAPH_KEYS:
@@ -186,6 +196,40 @@ def pantograph_problems(table: Mapping[str, Any], where: str) -> list[str]:
     if isinstance(index, bool) or not isinstance(index, int) or index < 0:
         p.append(f"{where}.aero_mass_index: expected a 0-based mass number (0 = head), got "
                  f"{index!r}")
+    return p
+
+
+def vendor_pantograph_problems(table: Mapping[str, Any], where: str) -> list[str]:
+    """A vendor pantograph table: fmu (checked to exist by the scenario), map {role: FMU
+    variable name}, parameters {FMU parameter: value, passed as they are}, offset_m."""
+    from .inspect_fmu import PANTOGRAPH
+
+    roles = [rv.name for rv in PANTOGRAPH]
+    p = []
+    for key in table:
+        if key not in VENDOR_KEYS:
+            p.append(f"{where}.{key}: unknown key for a vendor FMU pantograph (expected one of "
+                     f"{', '.join(VENDOR_KEYS)}; preset and the built-in pantograph's "
+                     "parameters do not apply)")
+    mapping = table.get("map", {})
+    if not isinstance(mapping, Mapping):
+        p.append(f"{where}.map: expected a table {{role = \"vendor variable\"}}, got {mapping!r}")
+        mapping = {}
+    for role, name in mapping.items():
+        if role not in roles:
+            p.append(f"{where}.map.{role}: not a pantograph role (roles: {', '.join(roles)})")
+        if not isinstance(name, str) or not name:
+            p.append(f"{where}.map.{role}: expected the FMU's variable name (a string), got "
+                     f"{name!r}")
+    params = table.get("parameters", {})
+    if not isinstance(params, Mapping):
+        p.append(f"{where}.parameters: expected a table {{FMU parameter = value}}, got "
+                 f"{params!r}")
+    else:
+        for name, value in params.items():
+            if not isinstance(value, (bool, int, float, str)):
+                p.append(f"{where}.parameters.{name}: expected a number, boolean or string, got "
+                         f"{value!r}")
     return p
 
 
@@ -287,8 +331,12 @@ def run_fmu_driver(scenario: Scenario, fmus: Mapping[str, Path], progress=None) 
     InputError when an FMU cannot be loaded or rejects its parameters."""
     from .fmi_master import FmuPantograph, FmuRun, FmuRunConfig
     from .fmi_slave import SlaveError
+    from .mapped_slave import MappingError
 
-    pans = tuple(FmuPantograph(fmus["Pantograph"], fmu_pantograph_parameters(p), p["offset_m"])
+    pans = tuple(FmuPantograph(Path(p["fmu"]), dict(p.get("parameters", {})), p["offset_m"],
+                               dict(p.get("map", {})))
+                 if "fmu" in p else
+                 FmuPantograph(fmus["Pantograph"], fmu_pantograph_parameters(p), p["offset_m"])
                  for p in scenario.pantographs)
     config = FmuRunConfig(catenary_fmu=fmus["Catenary"],
                           catenary_parameters=fmu_catenary_parameters(scenario),
@@ -297,8 +345,16 @@ def run_fmu_driver(scenario: Scenario, fmus: Mapping[str, Path], progress=None) 
                           time_step_s=scenario.time_step_s, algorithm=scenario.algorithm)
     record = {"fmu_parameters": {"catenary": dict(config.catenary_parameters),
                                  "pantographs": [dict(p.parameters) for p in pans]}}
+    vendors = {k + 1: p for k, p in enumerate(pans) if p.mapping is not None}
+    if vendors:
+        record["vendor_pantographs"] = {
+            str(k): {"path": str(p.fmu.resolve()), "map": dict(p.mapping),
+                     "sha256": hashlib.sha256(p.fmu.read_bytes()).hexdigest()}
+            for k, p in vendors.items()}
     try:
         run = FmuRun(config)
+    except MappingError as exc:
+        raise InputError(str(exc)) from None
     except ImportError as exc:
         raise InputError(f"fmpy is needed for the fmu driver ({exc}): pip install "
                          "'ocl-cosim[fmi]', or use --driver direct") from None
@@ -319,6 +375,11 @@ def run_fmu_driver(scenario: Scenario, fmus: Mapping[str, Path], progress=None) 
 def run_direct_driver(scenario: Scenario, progress=None) -> Outcome:
     """The scenario with the models in-process (no FMI). Raises InputError when the models
     refuse the scenario's parameters."""
+    vendors = [f"pantograph[{k + 1}] ({p['fmu']})" for k, p in enumerate(scenario.pantographs)
+               if "fmu" in p]
+    if vendors:
+        raise InputError(f"{', '.join(vendors)}: a vendor pantograph FMU runs only through FMI; "
+                         "the direct driver has the built-in models only: use --driver fmu")
     config = DirectRunConfig(catenary=dict(scenario.catenary),
                              pantographs=pantograph_slots(scenario.pantographs),
                              speed_m_s=scenario.speed_m_s, start_m=scenario.start_m,
@@ -534,7 +595,8 @@ def print_table(scenario: Scenario, metrics: list[dict], record: dict) -> None:
     for k, m in enumerate(metrics):
         pan = scenario.pantographs[k]
         vc = f", v/c = {m['v_over_c']:.3f}" if math.isfinite(m.get("v_over_c", math.nan)) else ""
-        print(f"\npantograph {k + 1} ({pan.get('preset')}, offset {pan['offset_m']:g} m): spans "
+        what = pan.get("preset") or Path(pan.get("fmu", "?")).name
+        print(f"\npantograph {k + 1} ({what}, offset {pan['offset_m']:g} m): spans "
               f"{m['spans'][0]}-{m['spans'][1]} = x {m['section_m'][0]:g}..{m['section_m'][1]:g} "
               f"m{vc}")
         print(f"  {'quantity':26} {'value':>10}  unit")

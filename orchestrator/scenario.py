@@ -9,6 +9,8 @@ what was expected (`ScenarioError`).
     [line]        preset = "en50318-2002" | file = "my-line.toml"; presag_per_mille,
                   contact_wire_tension_N, messenger_wire_tension_N (0 = the line's)
     [[pantograph]] preset = "..."; offset_m; any pantograph parameter to override
+                  or a vendor FMU: fmu = "Vendor.fmu" (relative to the scenario file);
+                  map = { wire_height = "z_wire", ... }; parameters = { ... }; offset_m
     [run]         speed_km_h; start_m; end_m; time_step_s; element_length_m; rho_inf;
                   algorithm (auto | predicted-implicit | jacobi | gauss-seidel | extrapolation)
     [evaluation]  spans = [5, 6] (1-based, inclusive); cutoff_hz = 20
@@ -172,6 +174,17 @@ def parse_scenario(data: Mapping[str, Any], origin: str = "<memory>",
         pan = dict(pan)
         offset = number(where, pan, "offset_m", default=0.0, nonneg=True)
         pan.pop("offset_m", None)
+        if "fmu" in pan:  # a vendor FMU, relative to the scenario file
+            if not isinstance(pan["fmu"], str) or not pan["fmu"]:
+                p.append(f"{where}.fmu: expected the path of a pantograph FMU (a string), got "
+                         f"{pan['fmu']!r}")
+            else:
+                f = Path(pan["fmu"])
+                if base_dir is not None and not f.is_absolute():
+                    f = base_dir / f
+                if not f.is_file():
+                    p.append(f"{where}.fmu: {pan['fmu']!r} does not exist (resolved to {f})")
+                pan["fmu"] = str(f)
         pantographs.append({"offset_m": offset, **pan})
 
     ev = table("evaluation")

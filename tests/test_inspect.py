@@ -8,10 +8,7 @@ km/h) is built from a small slave script and given units by rewriting its model 
 from __future__ import annotations
 
 import json
-import textwrap
 import zipfile
-from pathlib import Path
-from xml.etree import ElementTree as ET
 
 import pytest
 
@@ -21,6 +18,7 @@ pytest.importorskip("pythonfmu")
 from orchestrator import fmu_build, units  # noqa: E402
 from orchestrator.cli import main  # noqa: E402
 from orchestrator.inspect_fmu import check_role, read_interface  # noqa: E402
+from vendor_fmu import BASE_UNITS, VENDOR_UNITS, build_vendor, rewrite, with_units  # noqa: E402
 
 VENDOR_SLAVE = '''
 from pythonfmu import Fmi2Causality, Fmi2Slave, Real
@@ -46,14 +44,9 @@ class OclInspectVendorPantograph(Fmi2Slave):
         self.z_head = self.z_wire
         return True
 '''
-VENDOR_UNITS = {"z_wire": "mm", "v_wire": "mm/s", "v_train": "km/h", "F_contact": "N",
-                "z_head": "mm"}
 VENDOR_MAP = ["--map", "wire_height=z_wire", "--map", "wire_velocity=v_wire",
               "--map", "speed=v_train", "--map", "contact_force=F_contact",
               "--map", "head_height=z_head"]
-BASE_UNITS = {"mm": {"m": "1", "factor": "0.001"}, "mm/s": {"m": "1", "s": "-1", "factor": "0.001"},
-              "km/h": {"m": "1", "s": "-1", "factor": "0.2777777777777778"},
-              "N": {"kg": "1", "m": "1", "s": "-2"}, "s": {"s": "1"}}
 
 
 # -- fixtures -----------------------------------------------------------------------------------
@@ -62,49 +55,11 @@ def ours(tmp_path_factory):
     return fmu_build.build_fmus(tmp_path_factory.mktemp("fmus"))
 
 
-def rewrite(src: Path, dest: Path, edit) -> Path:
-    """A copy of the FMU src whose modelDescription.xml root went through edit(root)."""
-    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w") as zout:
-        root = ET.fromstring(zin.read("modelDescription.xml"))
-        edit(root)
-        zout.writestr("modelDescription.xml", ET.tostring(root, encoding="UTF-8",
-                                                          xml_declaration=True))
-        for item in zin.infolist():
-            if item.filename != "modelDescription.xml" and not item.is_dir():
-                zout.writestr(item.filename, zin.read(item.filename))
-    return dest
-
-
-def with_units(unit_of: dict[str, str], definitions: dict[str, dict] | None = None):
-    """An edit that declares UnitDefinitions and sets each variable's Real unit."""
-    definitions = BASE_UNITS if definitions is None else definitions
-
-    def edit(root):
-        for old in root.findall("UnitDefinitions"):
-            root.remove(old)
-        defs = ET.Element("UnitDefinitions")
-        for name in sorted(set(unit_of.values())):
-            node = ET.SubElement(defs, "Unit", name=name)
-            if name in definitions:
-                ET.SubElement(node, "BaseUnit", definitions[name])
-        root.insert(list(root).index(root.find("CoSimulation")) + 1, defs)
-        for sv in root.find("ModelVariables"):
-            if sv.get("name") in unit_of:
-                sv.find("Real").set("unit", unit_of[sv.get("name")])
-    return edit
-
-
 @pytest.fixture(scope="module")
 def vendor_raw(tmp_path_factory):
     """The vendor pantograph as pythonfmu builds it: no units."""
-    from pythonfmu.builder import FmuBuilder
-    tmp = tmp_path_factory.mktemp("vendor")
-    script = tmp / "ocl_inspect_vendor_pantograph.py"
-    script.write_text(textwrap.dedent(VENDOR_SLAVE))
-    with fmu_build._isolated_imports(("ocl_inspect_vendor_pantograph",)):
-        FmuBuilder.build_FMU(script, dest=tmp, needsExecutionTool=False,
-                             canGetAndSetFMUstate=True, canSerializeFMUstate=True)
-    return next(tmp.glob("*.fmu"))
+    return build_vendor(tmp_path_factory.mktemp("vendor"), VENDOR_SLAVE,
+                        "ocl_inspect_vendor_pantograph")
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,277 @@
+"""A vendor pantograph FMU (its own variable names, mm, mm/s, km/h) run through a scenario's
+`map`: `MappedSlave` converts at the FMU boundary, `FmuRun` checks the FMU against the pantograph
+role first and lists every problem, the scenario accepts `fmu`/`map`/`parameters`.
+
+The vendor FMU is a pythonfmu slave written here: two lumped masses (head on a spring-damper over
+a frame pushed up by the static force), penalty contact, all in mm. It has no rollback and no
+prediction inputs, so the master couples it by extrapolation with the wire held over each step.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+pytest.importorskip("fmpy")
+pytest.importorskip("pythonfmu")
+
+from orchestrator import fmu_build  # noqa: E402
+from orchestrator.fmi_master import FmuPantograph, FmuRun, FmuRunConfig  # noqa: E402
+from orchestrator.fmi_slave import SlaveError, Variable  # noqa: E402
+from orchestrator.mapped_slave import MappedSlave, MappingError  # noqa: E402
+from vendor_fmu import VENDOR_UNITS, build_vendor, rewrite, with_units  # noqa: E402
+
+SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "en50318-2002-300.toml"
+STATIC_FORCE_N = 120.0  # the vendor FMU's default static force
+MEAN_FORCE_REL = 0.20  # brief: the mean within 20 % of the static force (no aerodynamics)
+
+VENDOR_SLAVE = '''
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+
+
+class OclVendorTwoMassPantograph(Fmi2Slave):
+    author = "vendor"
+    description = "two-mass pantograph with penalty contact, mm units"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.z_wire = 5300.0   # mm
+        self.v_wire = 0.0      # mm/s
+        self.v_train = 0.0     # km/h (unused: no aerodynamics)
+        self.F_static = 120.0  # N, on the frame
+        self.k_contact = 50.0  # N/mm
+        self.m_head, self.m_frame = 7.0, 15.0       # kg
+        self.k_head, self.c_head = 10000.0, 20.0     # N/m, Ns/m (head on frame)
+        self.c_frame = 70.0                          # Ns/m (frame to ground)
+        self._started = False
+        self._x = [0.0, 0.0]  # head, frame positions [m]
+        self._v = [0.0, 0.0]
+        for name in ("z_wire", "v_wire", "v_train"):
+            self.register_variable(Real(name, causality=Fmi2Causality.input))
+        for name in ("F_static", "k_contact"):
+            self.register_variable(Real(name, causality=Fmi2Causality.parameter,
+                                        variability=Fmi2Variability.tunable))
+        self.register_variable(Real("F_contact", causality=Fmi2Causality.output,
+                                    getter=self._force))
+        self.register_variable(Real("z_head", causality=Fmi2Causality.output,
+                                    getter=self._head_mm))
+
+    def _kc(self):
+        return self.k_contact * 1e3  # N/m
+
+    def _force(self, wire_mm=None):
+        if not self._started:
+            return self.F_static
+        wire = (self.z_wire if wire_mm is None else wire_mm) * 1e-3
+        return max(0.0, self._kc() * (self._x[0] - wire))
+
+    def _head_mm(self):
+        if not self._started:
+            return self.z_wire + self.F_static / self._kc() * 1e3
+        return self._x[0] * 1e3
+
+    def exit_initialization_mode(self):
+        head = self.z_wire * 1e-3 + self.F_static / self._kc()
+        self._x = [head, head + self.F_static / self.k_head]
+        self._v = [0.0, 0.0]
+        self._started = True
+
+    def do_step(self, current_time, step_size):
+        n = max(1, int(round(step_size / 1e-4)))
+        h = step_size / n
+        (x1, x2), (v1, v2) = self._x, self._v
+        for i in range(n):
+            wire = self.z_wire + self.v_wire * (i + 1) * h  # mm, the vendor's own extrapolation
+            fc = max(0.0, self._kc() * (x1 - wire * 1e-3))
+            spring = self.k_head * (x2 - x1) + self.c_head * (v2 - v1)
+            v1 += h * (spring - fc) / self.m_head
+            v2 += h * (self.F_static - spring - self.c_frame * v2) / self.m_frame
+            x1 += h * v1
+            x2 += h * v2
+        self._x, self._v = [x1, x2], [v1, v2]
+        self.z_wire += self.v_wire * step_size  # outputs at the end of the step
+        return True
+'''
+VENDOR_MAP = {"wire_height": "z_wire", "wire_velocity": "v_wire", "speed": "v_train",
+              "contact_force": "F_contact", "head_height": "z_head"}
+
+
+# -- fixtures -----------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory):
+    """Our FMUs and the vendor's (with units): {"Catenary", "Pantograph", "Vendor", "dir"}."""
+    tmp = tmp_path_factory.mktemp("vendor_run")
+    ours = fmu_build.build_fmus(tmp / "fmus")
+    raw = build_vendor(tmp / "vendor", VENDOR_SLAVE, "ocl_vendor_two_mass_pantograph",
+                       canGetAndSetFMUstate=False, canSerializeFMUstate=False)
+    vendor = rewrite(raw, tmp / "Vendor.fmu", with_units(VENDOR_UNITS))
+    bad_unit = rewrite(raw, tmp / "BadUnit.fmu", with_units({**VENDOR_UNITS, "v_train": "s"}))
+    return {**ours, "Vendor": vendor, "BadUnit": bad_unit, "dir": tmp / "fmus", "tmp": tmp}
+
+
+def scenario_file(folder: Path, name: str, pantograph: str) -> Path:
+    """The EN 50318 300 km/h scenario, short (x = 55..121 m, span 2 evaluated), with the given
+    [[pantograph]] table body (TOML) instead of the preset one."""
+    text = SCENARIO.read_text(encoding="utf-8")
+    for old, new in (('name = "en50318-2002-300"', f'name = "{name}"'),
+                     ("start_m = 30.0", "start_m = 55.0"), ("end_m = 570.0", "end_m = 121.0"),
+                     ("spans = [5, 6]", "spans = [2, 2]"),
+                     ('[[pantograph]]\npreset = "en50318-2002"\noffset_m = 0.0',
+                      f"[[pantograph]]\n{pantograph}")):
+        assert old in text, old
+        text = text.replace(old, new)
+    text = text[:text.index("[sources]")]  # the sources talk of the preset pantograph
+    path = folder / f"{name}.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def map_toml(mapping) -> str:
+    return "map = { " + ", ".join(f'{k} = "{v}"' for k, v in mapping.items()) + " }"
+
+
+def ocl(*argv) -> tuple[int, str, str]:
+    from orchestrator.cli import main
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main([*map(str, argv)])
+    return code, out.getvalue(), err.getvalue()
+
+
+# -- MappedSlave on its own ---------------------------------------------------------------------
+class FakeSlave:
+    name = "pantograph_1"
+    can_get_set_state = True
+
+    def __init__(self):
+        self.values = {"z_wire": 0.0, "v_wire": 0.0, "v_train": 0.0, "F_contact": 120.0,
+                       "z_head": 5300.0}
+        self.variables = {n: Variable(n, i, "Real", "input", "continuous", None, None, None)
+                          for i, n in enumerate(self.values)}
+        self.steps = []
+
+    def set_real(self, names, values):
+        self.values.update(zip(names, values))
+
+    def get_real(self, names):
+        return [self.values[n] for n in names]
+
+    def fast(self, names):
+        return (lambda vals: self.set_real(names, vals)), (lambda: self.get_real(names))
+
+    def do_step(self, t, dt):
+        self.steps.append((t, dt))
+
+
+def test_mapped_slave_converts_skips_optional_inputs_and_delegates():
+    fake = FakeSlave()
+    conv = {"wire_height": (1e-3, 0.0), "wire_velocity": (1e-3, 0.0), "speed": (1 / 3.6, 0.0),
+            "contact_force": (1.0, 0.0), "head_height": (1e-3, 0.0)}
+    p = MappedSlave(fake, VENDOR_MAP, conv)
+    assert set(p.variables) == set(VENDOR_MAP)
+    assert "wire_height_free" not in p.variables and "working_height" not in p.variables
+    p.set_real(["wire_height", "wire_velocity", "speed", "wire_height_rate"],
+               [5.3, 0.01, 300 / 3.6, 0.5])
+    assert fake.values["z_wire"] == pytest.approx(5300.0)
+    assert fake.values["v_wire"] == pytest.approx(10.0)
+    assert fake.values["v_train"] == pytest.approx(300.0)
+    assert p.get_real(["contact_force", "head_height"]) == pytest.approx([120.0, 5.3])
+    setter, getter = p.fast(["wire_height", "wire_velocity", "speed", "wire_height_free",
+                             "wire_compliance"])
+    setter([5.2, 0.0, 10.0, 5.21, 1e-6])
+    assert fake.values["z_wire"] == pytest.approx(5200.0)
+    with pytest.raises(SlaveError, match="wire_height_free"):
+        getter()
+    assert p.fast(["contact_force", "head_height"])[1]() == pytest.approx([120.0, 5.3])
+    p.do_step(0.0, 1e-3)
+    assert fake.steps == [(0.0, 1e-3)] and p.name == "pantograph_1"
+    # rollback is of no use without the wire-height rate: the master must not do trial steps
+    assert not p.can_get_set_state
+    with pytest.raises(SlaveError, match="maps no variable to head_velocity"):
+        p.get_real(["head_velocity"])
+    with pytest.raises(SlaveError, match="no variable named nope"):
+        MappedSlave(fake, {"wire_height": "nope"}, {})
+
+
+# -- a run --------------------------------------------------------------------------------------
+def test_vendor_pantograph_runs_through_the_scenario_map(fmus):
+    tmp = fmus["tmp"]
+    path = scenario_file(tmp, "vendor-300", f'fmu = "Vendor.fmu"\n{map_toml(VENDOR_MAP)}\n'
+                                            "parameters = { k_contact = 50.0 }\noffset_m = 0.0")
+    out = tmp / "out"
+    code, stdout, err = ocl("run", path, "--out", out, "--fmu-dir", fmus["dir"])
+    assert code == 0, err
+    assert "master extrapolation" in stdout
+    frame = pd.read_parquet(out / "timeseries.parquet")
+    force = frame["contact_force_1_N"].to_numpy()
+    assert np.all(np.isfinite(force)) and len(force) == 793
+    assert abs(force.mean() - STATIC_FORCE_N) < MEAN_FORCE_REL * STATIC_FORCE_N
+    assert force.std() > 0.0  # it responds to the wire
+    head = frame["head_height_1_m"].to_numpy()
+    assert np.all(np.abs(head - 5.3) < 0.2)  # mm converted to m
+    record = json.loads((out / "run.json").read_text())
+    assert record["status"] == "done" and record["master"] == "extrapolation"
+    assert record["vendor_pantographs"]["1"]["map"] == VENDOR_MAP
+    assert record["scenario"]["pantograph"][0]["map"] == VENDOR_MAP
+    assert record["fmu_parameters"]["pantographs"] == [{"k_contact": 50.0}]
+    metrics = json.loads((out / "metrics.json").read_text())["pantographs"][0]
+    assert math.isfinite(metrics["std"])
+
+
+# -- bad input ----------------------------------------------------------------------------------
+def test_every_mapping_problem_is_listed_before_the_run(fmus, tmp_path):
+    bad = {**VENDOR_MAP, "wire_height": "z_nope", "wire_velocity": "F_contact"}
+    path = scenario_file(fmus["tmp"], "vendor-bad", f'fmu = "BadUnit.fmu"\n{map_toml(bad)}')
+    code, _, err = ocl("run", path, "--out", tmp_path / "out", "--fmu-dir", fmus["dir"])
+    assert code == 2, err
+    assert "Traceback" not in err
+    assert "4 problems" in err  # F_contact is both an output and in N
+    assert "wire_height (mapped to z_nope): the FMU has no variable named 'z_nope'" in err
+    assert "wire_velocity (mapped to F_contact): causality output, expected input" in err
+    assert "speed (mapped to v_train): unit" in err and "cannot be converted" in err
+    assert not (tmp_path / "out" / "run.json").exists()  # nothing ran
+
+
+def test_fmu_run_raises_with_all_problems_of_all_pantographs(fmus):
+    pans = (FmuPantograph(fmus["Vendor"], mapping={**VENDOR_MAP, "head_height": "nope"}),
+            FmuPantograph(fmus["BadUnit"], mapping=VENDOR_MAP, offset_m=10.0))
+    config = FmuRunConfig(fmus["Catenary"], {"line": "en50318-2002"}, pans, 300 / 3.6, 55.0,
+                          60.0)
+    with pytest.raises(MappingError) as info:
+        FmuRun(config)
+    assert len(info.value.problems) == 2
+    assert "pantograph_1" in info.value.problems[0] and "nope" in info.value.problems[0]
+    assert "pantograph_2" in info.value.problems[1] and "v_train" in info.value.problems[1]
+
+
+def test_scenario_validation_of_a_vendor_pantograph(fmus, tmp_path):
+    path = scenario_file(tmp_path, "vendor-invalid",
+                         'fmu = "Missing.fmu"\npreset = "en50318-2002"\n'
+                         'map = { wire_height = 5, pressure = "p" }\nparameters = [1]')
+    code, _, err = ocl("run", path, "--out", tmp_path / "out", "--fmu-dir", fmus["dir"])
+    assert code == 2 and "Traceback" not in err
+    assert str(path) in err
+    assert "pantograph[1].fmu: 'Missing.fmu' does not exist" in err
+    # the FMU is missing, so the rest is checked only once it exists
+    path.write_text(path.read_text().replace("Missing.fmu", str(fmus["Vendor"])))
+    code, _, err = ocl("run", path, "--out", tmp_path / "out", "--fmu-dir", fmus["dir"])
+    assert code == 2 and "Traceback" not in err and str(path) in err
+    for text in ("pantograph[1].preset: unknown key", "pantograph[1].map.wire_height: expected "
+                 "the FMU's variable name", "pantograph[1].map.pressure: not a pantograph role",
+                 "pantograph[1].parameters: expected a table"):
+        assert text in err, text
+
+
+def test_direct_driver_refuses_a_vendor_fmu(fmus, tmp_path):
+    path = scenario_file(tmp_path, "vendor-direct",
+                         f'fmu = "{fmus["Vendor"]}"\n{map_toml(VENDOR_MAP)}')
+    code, _, err = ocl("run", path, "--driver", "direct", "--out", tmp_path / "out")
+    assert code == 2 and "Traceback" not in err
+    assert "use --driver fmu" in err
