@@ -14,10 +14,10 @@ import logging
 import sys
 from importlib.metadata import entry_points
 
-from . import __version__, fmu_build, inspect_fmu, run, sweep, validate
+from . import __version__, fmu_build, inspect_fmu, optimize, run, sweep, validate
 
-BUILT_IN = (fmu_build.register, run.register, sweep.register, validate.register,
-            inspect_fmu.register)
+BUILT_IN = (fmu_build.register, run.register, sweep.register, optimize.register,
+            validate.register, inspect_fmu.register)
 
 ENTRY_POINT_GROUP = "ocl_cosim.commands"
 
