@@ -1,6 +1,7 @@
 """`ocl-cosim validate [CASE] [--json] [--out DIR]`: scripted validation runs with a pass/fail table.
 
 Cases:
+- `seed-presag`: the seed paper's pre-sag study (orchestrator/seed_study.py).
 - `en50318-2002`: the EN 50318:2002 reference model at 250 and 300 km/h (scenarios/
   en50318-2002-250.toml and -300.toml) against the verified acceptance ranges
   (references/en50318_2002.toml); every statistic of both speeds must lie in its range.
@@ -49,8 +50,14 @@ class Check:
 def register(sub) -> None:
     p = sub.add_parser("validate", help="scripted validation runs with a pass/fail table",
                        description=__doc__.split("\n\n")[0])
-    p.add_argument("case", nargs="?", default="en50318-2002", choices=sorted(CASES),
-                   help="validation case (default en50318-2002)")
+    p.add_argument("case", nargs="?", default="en50318-2002",
+                   choices=sorted([*CASES, "seed-presag"]),
+                   help="validation case (default en50318-2002); seed-presag: the seed paper's "
+                        "pre-sag study with its figures")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="seed-presag: worker processes (default: the CPU count)")
+    p.add_argument("--quick", action="store_true",
+                   help="seed-presag: a small grid (base class, 2 speeds, 3 pre-sags)")
     p.add_argument("--json", action="store_true",
                    help='print {"passed": ..., "checks": [...]} as JSON')
     p.add_argument("--out", default=None, metavar="DIR",
@@ -90,6 +97,9 @@ def _progress(label: str):
 
 def main(args) -> int:
     case = args.case
+    if case == "seed-presag":
+        from . import seed_study
+        return seed_study.main(args)
     out = Path(args.out or f"results/validate-{case}")
     try:
         out.mkdir(parents=True, exist_ok=True)
