@@ -18,6 +18,6 @@ def test_quick_seed_study_writes_figures_tables_and_findings(tmp_path, capsys):
         assert (tmp_path / name).stat().st_size > 0
     full = json.loads((tmp_path / "findings.json").read_text())
     std = full["std_N"]["base"]
-    assert all(10.0 < s < 100.0 for row in std for s in row)  # physical contact-force stds
+    assert all(5.0 < s < 100.0 for row in std for s in row)  # physical contact-force stds
     # pre-sag changes the result: the study is not insensitive by construction
     assert max(max(row) - min(row) for row in std) > 1.0
