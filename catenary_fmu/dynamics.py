@@ -373,7 +373,7 @@ class CatenaryDynamics:
         if x0.shape != x1.shape:
             x0 = x1
         op = self.operator(dt)
-        am, af, g, b = self.am, self.af, self.gamma, self.nb
+        g, b = self.gamma, self.nb
         loaded = np.ones(x1.size, bool) if loaded is None else np.asarray(loaded, bool)
         u_hat, v_hat, u_c, Y0 = self._base_solve(st, op, dt, x0, x1, f0, loaded)
         slack = st.slack

@@ -154,7 +154,7 @@ class CatenaryStatics:
     def elasticity(self, x: np.ndarray) -> np.ndarray:
         """Static uplift of the contact wire per unit upward force at each x [m/N]: the tangent
         (small-force) elasticity e(x) = N(x)^T K_T^-1 N(x) at the found configuration."""
-        s, m = self.structure, self.model
+        s = self.structure
         free = np.setdiff1d(np.arange(s.n_dofs), s.fixed_dofs)
         K = s.assemble(self.q, self.L0, tangent=True).K.tocsc()[free][:, free]
         loads = self.point_load_vectors(np.asarray(x, float))

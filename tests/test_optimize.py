@@ -7,19 +7,7 @@ import pandas as pd
 
 from orchestrator.cli import main
 
-BASE = """
-[line]
-preset = "en50318-2002"
-[[pantograph]]
-preset = "en50318-2002"
-[run]
-speed_km_h = 300.0
-start_m = 55.0
-end_m = 125.0
-element_length_m = 1.0
-[evaluation]
-spans = [2, 2]
-"""
+from short_case import SHORT_BASE as BASE
 
 
 def test_optimum_is_no_worse_than_the_grid_and_runs_are_reused(tmp_path, capsys):

@@ -14,19 +14,7 @@ import pytest
 from orchestrator.cli import main
 from orchestrator.sweep import SweepError, load_sweep
 
-BASE = """
-[line]
-preset = "en50318-2002"
-[[pantograph]]
-preset = "en50318-2002"
-[run]
-speed_km_h = 300.0
-start_m = 55.0
-end_m = 125.0
-element_length_m = 1.0
-[evaluation]
-spans = [2, 2]
-"""
+from short_case import SHORT_BASE as BASE
 
 
 def write_sweep(tmp_path, axes, name="t"):
