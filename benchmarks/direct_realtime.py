@@ -10,7 +10,9 @@ aim for 10.
 import argparse
 import time
 
-from orchestrator.direct import DirectRun, DirectRunConfig, PantographSlot
+from orchestrator.master.execution import Execution
+from orchestrator.runs.systems import core_system
+from orchestrator.scenario import scenario_in_code
 
 
 def main():
@@ -19,20 +21,21 @@ def main():
     ap.add_argument("--time-step", type=float, default=1e-3)
     ap.add_argument("--speed", type=float, default=300.0, help="km/h")
     args = ap.parse_args()
-    cfg = DirectRunConfig(catenary={"line": "en50318-2002",
-                                    "element_length_m": args.element_length},
-                          pantographs=(PantographSlot({"preset": "en50318-2002"}),),
-                          speed_m_s=args.speed / 3.6, start_m=30.0, end_m=570.0,
-                          time_step_s=args.time_step)
+    scenario = scenario_in_code(catenary={"line": "en50318-2002",
+                                          "element_length_m": args.element_length},
+                                pantographs=[{"preset": "en50318-2002"}],
+                                speed_m_s=args.speed / 3.6, start_m=30.0, end_m=570.0,
+                                time_step_s=args.time_step)
     t0 = time.perf_counter()
-    run = DirectRun(cfg)
+    system, _ = core_system(scenario)
+    execution = Execution(scenario, system)
     setup = time.perf_counter() - t0
     t1 = time.perf_counter()
-    ts = run.run()
+    ts = execution.run()
     wall = time.perf_counter() - t1
     sim = float(ts.time_s[-1])
     print(f"EN 50318 reference case, {args.speed:g} km/h, elements {args.element_length:g} m, "
-          f"step {args.time_step * 1e3:g} ms, {run.catenary.n_dofs} catenary DOFs")
+          f"step {args.time_step * 1e3:g} ms, {system.catenary.n_dofs} catenary DOFs")
     print(f"set-up (form-finding, factorisation): {setup:.2f} s")
     print(f"simulated {sim:.2f} s in {wall:.2f} s: real-time factor {sim / wall:.2f} "
           f"(target >= 1, aim 10)")

@@ -16,9 +16,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from orchestrator.direct import DirectRunConfig, PantographSlot, run_direct
-from orchestrator.fmi_master import FmuPantograph, FmuRunConfig, run_fmus
-from orchestrator.fmu_build import build_fmus
+from orchestrator.build.fmus import build_fmus
+from orchestrator.runs.drivers import run_scenario
+from orchestrator.scenario import scenario_in_code
 
 SPEED = 300 / 3.6
 
@@ -35,21 +35,14 @@ def main():
     args = ap.parse_args()
     out = Path(tempfile.mkdtemp(prefix="ocl-bench-"))
     fmus = build_fmus(out)
-    common = dict(speed_m_s=SPEED, start_m=30.0, end_m=570.0, time_step_s=1e-3)
+    scenario = scenario_in_code(catenary={"line": "en50318-2002", "element_length_m": 1.0},
+                                pantographs=[{"preset": "en50318-2002"}], speed_m_s=SPEED,
+                                start_m=30.0, end_m=570.0, time_step_s=1e-3)
     best = {}
-    for _ in range(args.repeat):  # interleaved, so both see the same machine load
-        t0 = time.perf_counter()
-        ts = run_direct(DirectRunConfig(
-            catenary={"line": "en50318-2002", "element_length_m": 1.0},
-            pantographs=(PantographSlot({"preset": "en50318-2002"}),), **common))
-        _keep(best, "direct", time.perf_counter() - t0, ts)
-        for name, in_process in (("fmu", False), ("in-process", True)):
+    for _ in range(args.repeat):  # interleaved, so all see the same machine load
+        for name in ("direct", "fmu", "in-process"):
             t0 = time.perf_counter()
-            ts = run_fmus(FmuRunConfig(
-                catenary_fmu=fmus["Catenary"], catenary_parameters={"line": "en50318-2002",
-                                                                    "element_length": 1.0},
-                pantographs=(FmuPantograph(fmus["Pantograph"], {"preset": "en50318-2002"}),),
-                in_process=in_process, **common))
+            ts = run_scenario(scenario, name, fmus).ts
             _keep(best, name, time.perf_counter() - t0, ts)
     (t_direct, direct), (t_fmu, via) = best["direct"], best["fmu"]
     t_inproc, inproc = best["in-process"]

@@ -10,7 +10,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from orchestrator.sweep import load_sweep, run_sweep
+from orchestrator.studies.sweep import load_sweep, run_sweep
 
 BASE = """
 [line]

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from catenary_fmu.core import CatenaryStepper, create_catenary
-from orchestrator.direct import DirectRun, DirectRunConfig, PantographSlot
+from drive import direct_run
 from pantograph_fmu.core import create_pantograph
 
 V = 300 / 3.6
@@ -16,11 +16,9 @@ def test_predicted_implicit_stepping_equals_the_direct_driver():
     """What the FMU master does (catenary predicts w_end = w_free + g f_end; the pantograph
     solves its contact against that; the catenary takes the step with f_end as a force rate)
     gives the direct driver's forces to round-off."""
-    cfg = DirectRunConfig(catenary={"line": "en50318-2002", "element_length_m": 1.0},
-                          pantographs=(PantographSlot({"preset": "en50318-2002"}),),
-                          speed_m_s=V, start_m=30.0, end_m=30.0 + V * 0.6, time_step_s=DT)
-    run = DirectRun(cfg)
-    ref = run.run()
+    ref = direct_run({"line": "en50318-2002", "element_length_m": 1.0},
+                     [{"preset": "en50318-2002"}], speed_m_s=V, start_m=30.0,
+                     end_m=30.0 + V * 0.6, time_step_s=DT)
 
     stepper = CatenaryStepper(create_catenary({"line": "en50318-2002", "element_length_m": 1.0,
                                                "time_step_s": DT}), 1)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from orchestrator.events import ScheduleError, SpeedEvent, UpliftEvent, build_schedule
+from orchestrator.master.schedule import ScheduleError, SpeedEvent, UpliftEvent, build_schedule
 from orchestrator.scenario import ScenarioError, parse_scenario
 from short_case import SHORT_BASE
 

@@ -26,10 +26,13 @@ import pytest
 fmpy = pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")  # our catenary FMU
 
-from orchestrator import fmu_build  # noqa: E402
-from orchestrator.fmi3_slave import Fmu3Slave  # noqa: E402
-from orchestrator.fmi_slave import FmuSlave, SlaveError, open_slave  # noqa: E402
-from orchestrator.inspect_fmu import check_role, read_interface  # noqa: E402
+from orchestrator.build import fmus as fmu_build  # noqa: E402
+from orchestrator.slaves.fmi3 import Fmu3Slave  # noqa: E402
+from orchestrator.slaves.base import SlaveError  # noqa: E402
+from orchestrator.slaves.fmi2 import FmuSlave  # noqa: E402
+from orchestrator.slaves.opening import open_slave  # noqa: E402
+from orchestrator.slaves.interface import read_interface  # noqa: E402
+from orchestrator.slaves.roles import check_role  # noqa: E402
 from test_vendor import (MEAN_FORCE_REL, STATIC_FORCE_N, VENDOR_MAP, map_toml,  # noqa: E402
                          ocl, scenario_file)
 

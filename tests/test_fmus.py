@@ -23,7 +23,7 @@ pytest.importorskip("pythonfmu")
 
 from fmpy import extract, read_model_description, simulate_fmu  # noqa: E402
 
-from orchestrator.fmi_slave import free_instance  # noqa: E402
+from orchestrator.slaves.base import free_instance  # noqa: E402
 from fmpy.fmi1 import FMICallException  # noqa: E402
 from fmpy.fmi2 import (  # noqa: E402
     FMU2Slave,
@@ -36,7 +36,7 @@ from fmpy.fmi2 import (  # noqa: E402
 )
 from fmpy.validation import validate_fmu  # noqa: E402
 
-from orchestrator import fmu_build  # noqa: E402
+from orchestrator.build import fmus as fmu_build  # noqa: E402
 
 MODELS = ("Catenary", "Pantograph")
 SPEED = 300 / 3.6  # m/s
@@ -151,7 +151,9 @@ def test_build_fmus_command_fixes_the_counts(tmp_path, capsys):
     import argparse
 
     parser = argparse.ArgumentParser(prog="ocl-cosim")
-    fmu_build.register(parser.add_subparsers(dest="command"))
+    from orchestrator.cli import build as cli_build
+
+    cli_build.register(parser.add_subparsers(dest="command"))
     args = parser.parse_args(["build-fmus", "--out", str(tmp_path), "--slots", "0"])
     assert args.handler(args) == 1 and "slots: expected" in capsys.readouterr().err
     args = parser.parse_args(["build-fmus", "--out", str(tmp_path), "--slots", "3",
@@ -526,19 +528,12 @@ def test_libcosim_matches_our_master_within_1_percent(fmus):
     fmpy master. The contact-force standard deviations agree within 1 % (libcosim hands the
     catenary an extrapolated force, ours the solved one: that is the whole difference)."""
     pytest.importorskip("libcosimpy", reason="libcosimpy is not installed")
-    from orchestrator.fmi_master import FmuPantograph, FmuRun, FmuRunConfig
+    from drive import fmu_run
 
     duration = 0.5
-    run = FmuRun(FmuRunConfig(catenary_fmu=fmus["Catenary"],
-                              catenary_parameters={"line": "en50318-2002"},
-                              pantographs=(FmuPantograph(fmus["Pantograph"],
-                                                         {"preset": "en50318-2002"}),),
-                              speed_m_s=SPEED, start_m=30.0, end_m=30.0 + SPEED * duration,
-                              time_step_s=H))
-    try:
-        ours = run.run()
-    finally:
-        run.close()
+    ours = fmu_run(fmus["Catenary"], {"line": "en50318-2002"},
+                   [(fmus["Pantograph"], {"preset": "en50318-2002"}, 0.0)],
+                   speed_m_s=SPEED, start_m=30.0, end_m=30.0 + SPEED * duration, time_step_s=H)
     start = (float(ours.contact_force_N[0, 0]), float(ours.wire_height_m[0, 0]), 5.3)
     theirs = _libcosim_run(fmus, extrapolate=True, duration_s=duration, predicted=True,
                            start=start)
@@ -552,21 +547,14 @@ def test_libcosim_matches_our_master_within_1_percent(fmus):
 def test_fmu_run_of_the_en50318_300_case_agrees_with_the_direct_driver(fmus):
     """Issue 4: every statistic of the 300 km/h reference case through the two FMUs and the fmpy
     master within 0.5 % of the direct in-process driver."""
-    from orchestrator.direct import DirectRunConfig, PantographSlot, run_direct
-    from orchestrator.evaluation import evaluate
-    from orchestrator.fmi_master import FmuPantograph, FmuRunConfig, run_fmus
+    from drive import direct_run, fmu_run
+    from orchestrator.analysis.evaluation import evaluate
 
     common = dict(speed_m_s=SPEED, start_m=30.0, end_m=570.0, time_step_s=H)
-    via_fmus = run_fmus(FmuRunConfig(catenary_fmu=fmus["Catenary"],
-                                     catenary_parameters={"line": "en50318-2002",
-                                                          "element_length": 1.0},
-                                     pantographs=(FmuPantograph(fmus["Pantograph"],
-                                                                {"preset": "en50318-2002"}),),
-                                     **common))
-    direct = run_direct(DirectRunConfig(catenary={"line": "en50318-2002",
-                                                  "element_length_m": 1.0},
-                                        pantographs=(PantographSlot({"preset": "en50318-2002"}),),
-                                        **common))
+    via_fmus = fmu_run(fmus["Catenary"], {"line": "en50318-2002", "element_length": 1.0},
+                       [(fmus["Pantograph"], {"preset": "en50318-2002"}, 0.0)], **common)
+    direct = direct_run({"line": "en50318-2002", "element_length_m": 1.0},
+                        [{"preset": "en50318-2002"}], **common)
     a = evaluate(via_fmus, (5, 6), 20.0, SPEED)[0]
     b = evaluate(direct, (5, 6), 20.0, SPEED)[0]
     for q in ("mean", "std", "statistical_max", "statistical_min", "actual_max", "actual_min",
@@ -578,19 +566,12 @@ def test_fmu_run_of_the_en50318_300_case_agrees_with_the_direct_driver(fmus):
 def test_master_trial_steps_match_the_pantographs_own_implicit_contact(fmus):
     """A pantograph FMU without the prediction inputs is coupled by trial steps with rollback
     (fmi2GetFMUstate / fmi2SetFMUstate); both ways solve the same monolithic step."""
-    from orchestrator.fmi_master import FmuPantograph, FmuRun, FmuRunConfig
+    from drive import fmu_run
 
     def force(compliant):
-        run = FmuRun(FmuRunConfig(catenary_fmu=fmus["Catenary"],
-                                  catenary_parameters={"line": "en50318-2002"},
-                                  pantographs=(FmuPantograph(fmus["Pantograph"],
-                                                             {"preset": "en50318-2002"}),),
-                                  speed_m_s=SPEED, start_m=30.0, end_m=30.0 + SPEED * 0.3,
-                                  time_step_s=H))
-        run.compliant = compliant
-        try:
-            return run.run().contact_force_N[:, 0]
-        finally:
-            run.close()
+        return fmu_run(fmus["Catenary"], {"line": "en50318-2002"},
+                       [(fmus["Pantograph"], {"preset": "en50318-2002"}, 0.0)],
+                       compliant=compliant, speed_m_s=SPEED, start_m=30.0,
+                       end_m=30.0 + SPEED * 0.3, time_step_s=H).contact_force_N[:, 0]
 
     np.testing.assert_allclose(force(False), force(True), atol=1e-4)

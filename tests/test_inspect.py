@@ -15,9 +15,11 @@ import pytest
 pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")
 
-from orchestrator import fmu_build, units  # noqa: E402
+from orchestrator.build import fmus as fmu_build  # noqa: E402
+from orchestrator.slaves import units  # noqa: E402
 from orchestrator.cli import main  # noqa: E402
-from orchestrator.inspect_fmu import check_role, read_interface  # noqa: E402
+from orchestrator.slaves.interface import read_interface  # noqa: E402
+from orchestrator.slaves.roles import check_role  # noqa: E402
 from vendor_fmu import BASE_UNITS, VENDOR_UNITS, build_vendor, rewrite, with_units  # noqa: E402
 
 VENDOR_SLAVE = '''

@@ -8,8 +8,10 @@ The mocks are linear stand-ins: the 'catenary' answers its force input with a wi
 import numpy as np
 import pytest
 
-from orchestrator.fmi_master import FmuPantograph, FmuRun, FmuRunConfig
-from orchestrator.fmi_slave import Variable
+from orchestrator.master.execution import Execution
+from orchestrator.master.fmu_system import FmuSystem
+from orchestrator.scenario import scenario_in_code
+from orchestrator.slaves.base import Variable
 
 H = 1e-3
 V = 10.0
@@ -117,12 +119,24 @@ class MockPantograph(Mock):
         self.values["contact_force"] = 100.0 - K * (w_end - 5.3)
 
 
+class Run:
+    """One run of the master's execution over the mocks."""
+
+    def __init__(self, cat, pan, algorithm="auto", end_m=1.1, **run):
+        self.system = FmuSystem(cat, [pan], {}, [{}])
+        self.execution = Execution(scenario_in_code(
+            catenary={}, pantographs=[{}], speed_m_s=V, start_m=1.0, end_m=end_m,
+            time_step_s=H, algorithm=algorithm, **run), self.system)
+        self.algorithm = self.execution.algorithm.name
+        self.algorithm_reason = self.execution.algorithm.reason
+
+    def run(self):
+        return self.execution.run()
+
+
 def run(algorithm, n=5):
     cat, pan = MockCatenary(), MockPantograph()
-    cfg = FmuRunConfig(catenary_fmu=None, catenary_parameters={}, speed_m_s=V,
-                       pantographs=(FmuPantograph(None, {}),), start_m=1.0,
-                       end_m=1.0 + V * H * n, time_step_s=H, algorithm=algorithm)
-    r = FmuRun(cfg, slaves=(cat, [pan]))
+    r = Run(cat, pan, algorithm, end_m=1.0 + V * H * n)
     ts = r.run()
     return ts, cat, pan, r
 
@@ -197,15 +211,10 @@ def test_auto_takes_the_most_accurate_algorithm_the_slaves_support():
     assert r.algorithm == "predicted-implicit" and "rollback" in r.algorithm_reason
     cat, pan = MockCatenary(), MockPantograph()
     pan.can_get_set_state = False
-    cfg = FmuRunConfig(catenary_fmu=None, catenary_parameters={}, speed_m_s=V,
-                       pantographs=(FmuPantograph(None, {}),), start_m=1.0, end_m=1.1,
-                       time_step_s=H)
-    r = FmuRun(cfg, slaves=(cat, [pan]))
+    r = Run(cat, pan)
     assert r.algorithm == "extrapolation" and "cannot roll back" in r.algorithm_reason
     with pytest.raises(ValueError, match="algorithm"):
-        FmuRun(FmuRunConfig(catenary_fmu=None, catenary_parameters={}, speed_m_s=V,
-                            pantographs=(FmuPantograph(None, {}),), start_m=1.0, end_m=1.1,
-                            algorithm="newton"), slaves=(MockCatenary(), [MockPantograph()]))
+        Run(MockCatenary(), MockPantograph(), "newton")
 
 
 class MockCatenaryWithoutPrediction(MockCatenary):
@@ -228,11 +237,7 @@ class MockCatenaryWithoutPrediction(MockCatenary):
 
 
 def run_with(cat, pan, algorithm="auto", n=5, **config):
-    cfg = FmuRunConfig(catenary_fmu=None, catenary_parameters={}, speed_m_s=V,
-                       pantographs=(FmuPantograph(None, {}),), start_m=1.0,
-                       end_m=config.pop("end_m", 1.0 + V * H * n), time_step_s=H,
-                       algorithm=algorithm, **config)
-    r = FmuRun(cfg, slaves=(cat, [pan]))
+    r = Run(cat, pan, algorithm, end_m=config.pop("end_m", 1.0 + V * H * n), **config)
     return r.run(), r
 
 
@@ -287,7 +292,7 @@ def _no_rollback(mock):
 
 
 def test_a_speed_event_changes_the_kinematics_on_the_integer_clock():
-    from orchestrator.events import SpeedEvent
+    from orchestrator.master.schedule import SpeedEvent
 
     cat, pan = MockCatenary(), MockPantograph()
     # 10 m/s, then 20 m/s from t = 2 ms reached over 2 ms (ramp), to x = 1.2 m
@@ -306,7 +311,7 @@ def test_a_speed_event_changes_the_kinematics_on_the_integer_clock():
 
 
 def test_an_uplift_event_reaches_the_pantograph_from_its_time_on():
-    from orchestrator.events import UpliftEvent
+    from orchestrator.master.schedule import UpliftEvent
 
     cat, pan = MockCatenary(), MockPantograph()
     pan.variables["uplift_change"] = Variable("uplift_change", 99, "Real", "input",

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator.metrics import (
+from orchestrator.analysis.metrics import (
     MetricsInputError,
     contact_force_statistics,
     dimensionless_speed,

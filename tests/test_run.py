@@ -18,8 +18,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from orchestrator import run
-from orchestrator.direct import CouplingError, TimeSeries
+from orchestrator.analysis.quantities import QUANTITIES
+from orchestrator.cli import run as cli_run
+from orchestrator.master.monolithic import Monolithic
+from orchestrator.runs import fmus as fmu_folder
+from orchestrator.runs.parameters import fmu_pantograph_parameters
+from orchestrator.scenario import apply_overrides
+from orchestrator.scenario.pantographs import pantograph_problems
 
 pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")
@@ -49,9 +54,9 @@ def short_scenario(folder: Path) -> Path:
 
 
 def ocl_run(*argv) -> tuple[int, str, str]:
-    """`ocl-cosim run ARGV...` through run.register's parser: (exit code, stdout, stderr)."""
+    """`ocl-cosim run ARGV...` through cli_run.register's parser: (exit code, stdout, stderr)."""
     parser = argparse.ArgumentParser(prog="ocl-cosim")
-    run.register(parser.add_subparsers())
+    cli_run.register(parser.add_subparsers())
     args = parser.parse_args(["run", *map(str, argv)])
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
@@ -84,7 +89,7 @@ def test_a_run_writes_every_result_and_prints_the_table(runs, driver):
     for name in ("timeseries.csv", "timeseries.parquet", "metrics.json", "run.json",
                  "contact_force.png", "heights.png"):
         assert (out / name).stat().st_size > 0, name
-    for q in run.QUANTITIES:
+    for q in QUANTITIES:
         assert q in stdout
     assert f"results in {out}" in stdout
     assert "100 %" in stderr  # progress
@@ -96,7 +101,7 @@ def test_a_run_writes_every_result_and_prints_the_table(runs, driver):
     np.testing.assert_allclose(csv.to_numpy(), df.to_numpy(), rtol=1e-9, atol=1e-12)
     metrics = json.loads((out / "metrics.json").read_text())
     (m,) = metrics["pantographs"]
-    for q in run.QUANTITIES:
+    for q in QUANTITIES:
         assert np.isfinite(m[q]), q
     assert m["section_m"] == [60.0, 120.0] and 80.0 < m["mean"] < 160.0
 
@@ -105,7 +110,7 @@ def test_the_fmus_were_built_once_with_the_reason_and_are_current(runs):
     fmu_stderr, direct_stderr = runs["fmu"][1][2], runs["direct"][1][2]
     assert "building FMUs into" in fmu_stderr and "Catenary.fmu is missing" in fmu_stderr
     assert "building" not in direct_stderr
-    assert run.stale_reasons(runs["fmu_dir"], 1) == []
+    assert fmu_folder.stale_reasons(runs["fmu_dir"], 1) == []
 
 
 def test_run_json_records_the_scenario_versions_and_fmu_checksums(runs):
@@ -169,7 +174,7 @@ def test_set_changes_the_speed(runs, tmp_path):
 def test_overrides_edit_nested_keys_arrays_and_fall_back_to_strings():
     data = {"line": {"preset": "en50318-2002"}, "pantograph": [{"preset": "a"}, {"preset": "b"}],
             "evaluation": {"spans": [5, 6]}}
-    new = run.apply_overrides(data, ["line.presag_per_mille=0.2", "line.preset=seed-base",
+    new = apply_overrides(data, ["line.presag_per_mille=0.2", "line.preset=seed-base",
                                      "pantograph.2.static_force_N=110",
                                      "evaluation.spans.2=7", "run.speed_km_h = 250.5"])
     assert new["line"] == {"preset": "seed-base", "presag_per_mille": 0.2}
@@ -183,8 +188,8 @@ def test_scenario_pantographs_map_to_fmu_parameters():
              "stiffness_N_per_m": [9000.0, 80.0], "damping_Ns_per_m": [0.0, 70.0],
              "static_force_N": 110, "aero_coefficients": [0.001, 0.0, 5.0],
              "aero_mass_index": 0, "contact_stiffness_N_per_m": 5e4}
-    assert run.pantograph_problems(table, "pantograph[1]") == []
-    assert run.fmu_pantograph_parameters(table) == {
+    assert pantograph_problems(table, "pantograph[1]") == []
+    assert fmu_pantograph_parameters(table) == {
         "preset": "dsa380", "n_masses": 2, "mass_1": 7.0, "mass_2": 15.0, "stiffness_1": 9000.0,
         "stiffness_2": 80.0, "damping_1": 0.0, "damping_2": 70.0, "static_force": 110.0,
         "aero_c2": 0.001, "aero_c1": 0.0, "aero_c0": 5.0, "aero_mass": 1,
@@ -193,11 +198,11 @@ def test_scenario_pantographs_map_to_fmu_parameters():
 
 def test_the_fmu_folder_comes_from_the_option_the_environment_or_the_repository(monkeypatch,
                                                                                 tmp_path):
-    monkeypatch.delenv(run.FMU_DIR_ENV, raising=False)
-    assert run.fmu_dir() == run.REPO_FMU_DIR
-    monkeypatch.setenv(run.FMU_DIR_ENV, str(tmp_path))
-    assert run.fmu_dir() == tmp_path
-    assert run.fmu_dir(tmp_path / "x") == tmp_path / "x"
+    monkeypatch.delenv(fmu_folder.FMU_DIR_ENV, raising=False)
+    assert fmu_folder.fmu_dir() == fmu_folder.REPO_FMU_DIR
+    monkeypatch.setenv(fmu_folder.FMU_DIR_ENV, str(tmp_path))
+    assert fmu_folder.fmu_dir() == tmp_path
+    assert fmu_folder.fmu_dir(tmp_path / "x") == tmp_path / "x"
 
 
 @pytest.mark.parametrize("case, argv, expected", [
@@ -226,14 +231,14 @@ def test_bad_toml_and_a_missing_file_give_a_message_and_exit_code_2(tmp_path):
 
 
 def test_a_coupling_error_keeps_what_was_recorded(runs, tmp_path, monkeypatch):
-    partial = TimeSeries.allocate(5, 1, [0.0, 60.0], DT, {"speed_m_s": 1.0})
-    partial.contact_force_N[:] = 120.0
+    step = Monolithic.do_step
 
-    def failing(config, progress=None):
-        raise CouplingError("coupled step at t = 0.0050 s failed: dropper states did not "
-                            "settle", partial)
+    def failing(self, t, dt, x0, x1, speed):  # the 5th step fails: 5 ticks are recorded
+        if t >= 4 * dt - 1e-12:
+            raise RuntimeError("dropper states did not settle")
+        return step(self, t, dt, x0, x1, speed)
 
-    monkeypatch.setattr(run, "run_direct", failing)
+    monkeypatch.setattr(Monolithic, "do_step", failing)
     code, _, stderr = ocl_run(runs["scenario"], "--driver", "direct", "--out", tmp_path)
     assert code == 1 and "dropper states did not settle" in stderr
     assert "Traceback" not in stderr

@@ -50,7 +50,7 @@ def _paper_like_tables():
 def test_the_checks_accept_the_paper_and_reject_its_opposite():
     """findings() on tables shaped like the paper's statements: every check holds; with the
     pre-sag effect reversed in speed, the sensitivity checks fail."""
-    from orchestrator.seed_study import findings
+    from orchestrator.studies.seed_study import findings
     speeds, presags, std, best = _paper_like_tables()
     result = findings(speeds, presags, std, best)
     assert len(result) == 9

@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 
 from orchestrator.cli import main
-from orchestrator.sweep import SweepError, load_sweep
+from orchestrator.studies.sweep import SweepError, load_sweep
 
 from short_case import SHORT_BASE as BASE
 

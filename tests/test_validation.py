@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from orchestrator.cli import main
-from orchestrator.direct import DirectRunConfig, PantographSlot, run_direct
-from orchestrator.evaluation import evaluate
+from drive import direct_run
+from orchestrator.analysis.evaluation import evaluate
 
 
 def test_all_16_en50318_statistics_are_inside_the_verified_ranges(tmp_path, capsys):
@@ -23,11 +23,9 @@ def test_all_16_en50318_statistics_are_inside_the_verified_ranges(tmp_path, caps
 
 
 def _std(element_length_m, time_step_s):
-    cfg = DirectRunConfig(catenary={"line": "en50318-2002", "element_length_m": element_length_m},
-                          pantographs=(PantographSlot({"preset": "en50318-2002"}),),
-                          speed_m_s=300 / 3.6, start_m=30.0, end_m=400.0,
-                          time_step_s=time_step_s)
-    ts = run_direct(cfg)
+    ts = direct_run({"line": "en50318-2002", "element_length_m": element_length_m},
+                    [{"preset": "en50318-2002"}], speed_m_s=300 / 3.6, start_m=30.0,
+                    end_m=400.0, time_step_s=time_step_s)
     return evaluate(ts, (5, 6), 20.0, 300 / 3.6)[0]["std"]
 
 
@@ -57,13 +55,11 @@ def test_two_pantographs_on_one_train():
     double = {"preset": "en50318-2002", "masses_kg": [14.4, 30.0],
               "stiffness_N_per_m": [8400.0, 100.0], "damping_Ns_per_m": [20.0, 180.0],
               "static_force_N": 240.0, "contact_stiffness_N_per_m": 1.0e5}
-    pair = run_direct(DirectRunConfig(pantographs=(PantographSlot(pan), PantographSlot(pan)),
-                                      **base))
-    one = run_direct(DirectRunConfig(pantographs=(PantographSlot(double),), **base))
+    pair = direct_run(pantographs=[pan, pan], **base)
+    one = direct_run(pantographs=[double], **base)
     np.testing.assert_allclose(pair.contact_force_N[:, 0], pair.contact_force_N[:, 1], atol=1e-9)
     np.testing.assert_allclose(pair.contact_force_N[:, 0], 0.5 * one.contact_force_N[:, 0],
                                atol=1e-5)
-    train = run_direct(DirectRunConfig(
-        pantographs=(PantographSlot(pan), PantographSlot(pan, offset_m=100.0)), **base))
+    train = direct_run(pantographs=[pan, {**pan, "offset_m": 100.0}], **base)
     np.testing.assert_allclose(train.x_m[:, 0] - train.x_m[:, 1], 100.0)
     assert np.all(np.isfinite(train.contact_force_N)) and train.contact_force_N[:, 1].std() > 5.0

@@ -22,10 +22,10 @@ import pytest
 pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")
 
-from orchestrator import fmu_build  # noqa: E402
-from orchestrator.fmi_master import FmuPantograph, FmuRun, FmuRunConfig  # noqa: E402
-from orchestrator.fmi_slave import SlaveError, Variable  # noqa: E402
-from orchestrator.mapped_slave import MappedSlave, MappingError  # noqa: E402
+from orchestrator.build import fmus as fmu_build  # noqa: E402
+from orchestrator.runs.systems import PantographFmu  # noqa: E402
+from orchestrator.slaves.base import SlaveError, Variable  # noqa: E402
+from orchestrator.slaves.mapped import MappedSlave, MappingError, check_mappings  # noqa: E402
 from vendor_fmu import VENDOR_UNITS, build_vendor, rewrite, with_units  # noqa: E402
 
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "en50318-2002-300.toml"
@@ -241,12 +241,10 @@ def test_every_mapping_problem_is_listed_before_the_run(fmus, tmp_path):
 
 
 def test_fmu_run_raises_with_all_problems_of_all_pantographs(fmus):
-    pans = (FmuPantograph(fmus["Vendor"], mapping={**VENDOR_MAP, "head_height": "nope"}),
-            FmuPantograph(fmus["BadUnit"], mapping=VENDOR_MAP, offset_m=10.0))
-    config = FmuRunConfig(fmus["Catenary"], {"line": "en50318-2002"}, pans, 300 / 3.6, 55.0,
-                          60.0)
+    pans = (PantographFmu(fmus["Vendor"], mapping={**VENDOR_MAP, "head_height": "nope"}),
+            PantographFmu(fmus["BadUnit"], mapping=VENDOR_MAP))
     with pytest.raises(MappingError) as info:
-        FmuRun(config)
+        check_mappings(pans)
     assert len(info.value.problems) == 2
     assert "pantograph_1" in info.value.problems[0] and "nope" in info.value.problems[0]
     assert "pantograph_2" in info.value.problems[1] and "v_train" in info.value.problems[1]

@@ -13,7 +13,7 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from orchestrator import fmu_build
+from orchestrator.build import fmus as fmu_build
 
 VENDOR_UNITS = {"z_wire": "mm", "v_wire": "mm/s", "v_train": "km/h", "F_contact": "N",
                 "z_head": "mm"}
@@ -32,7 +32,7 @@ def build_vendor(folder: Path, source: str, module: str, **options) -> Path:
     script.write_text(textwrap.dedent(source))
     opts = {"needsExecutionTool": False, "canGetAndSetFMUstate": True,
             "canSerializeFMUstate": True, **options}
-    with fmu_build._isolated_imports((module,)):
+    with fmu_build.isolated_imports((module,)):
         FmuBuilder.build_FMU(script, dest=folder, **opts)
     return next(folder.glob("*.fmu"))
 

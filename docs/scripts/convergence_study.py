@@ -8,15 +8,17 @@ the change of the standard deviation from the next finer one.
 
 import argparse
 
-from orchestrator.direct import DirectRunConfig, PantographSlot, run_direct
-from orchestrator.evaluation import evaluate
+from orchestrator.analysis.evaluation import evaluate
+from orchestrator.runs.drivers import run_scenario
+from orchestrator.scenario import scenario_in_code
 
 
 def run(speed, h, dt):
-    cfg = DirectRunConfig(catenary={"line": "en50318-2002", "element_length_m": h},
-                          pantographs=(PantographSlot({"preset": "en50318-2002"}),),
-                          speed_m_s=speed / 3.6, start_m=30.0, end_m=570.0, time_step_s=dt)
-    return evaluate(run_direct(cfg), (5, 6), 20.0, speed / 3.6)[0]
+    scenario = scenario_in_code(catenary={"line": "en50318-2002", "element_length_m": h},
+                                pantographs=[{"preset": "en50318-2002"}],
+                                speed_m_s=speed / 3.6, start_m=30.0, end_m=570.0,
+                                time_step_s=dt)
+    return evaluate(run_scenario(scenario, "direct").ts, (5, 6), 20.0, speed / 3.6)[0]
 
 
 def main():

@@ -17,38 +17,52 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.direct import DirectRunConfig, PantographSlot, run_direct
-from orchestrator.evaluation import evaluate
-from orchestrator.fmi_master import ALGORITHMS, FmuPantograph, FmuRunConfig, run_fmus
-from orchestrator.fmu_build import build_fmus
+from orchestrator.analysis.evaluation import evaluate
+from orchestrator.build.fmus import build_fmus
+from orchestrator.master.choice import FMU_ALGORITHMS
+from orchestrator.master.execution import Execution
+from orchestrator.master.fmu_system import FmuSystem
+from orchestrator.runs.drivers import run_scenario
+from orchestrator.scenario import scenario_in_code
+from orchestrator.slaves.opening import open_slave
 
 V = 300 / 3.6
 STEPS_MS = (0.5, 1.0, 2.0, 5.0)
 
 
+def fmu_run(fmus, catenary_parameters, scenario):
+    """The scenario through our FMUs with the catenary's own parameters (its integration step
+    may differ from the macro step)."""
+    system = FmuSystem(open_slave(fmus["Catenary"], "catenary"),
+                       [open_slave(fmus["Pantograph"], "pantograph_1")], catenary_parameters,
+                       [{"preset": "en50318-2002"}])
+    try:
+        return Execution(scenario, system).run()
+    finally:
+        system.close()
+
+
 def main():
     fmus = build_fmus(Path(tempfile.mkdtemp(prefix="ocl-coupling-")))
     common = dict(speed_m_s=V, start_m=30.0, end_m=570.0)
-    ref = run_direct(DirectRunConfig(catenary={"line": "en50318-2002", "element_length_m": 1.0},
-                                     pantographs=(PantographSlot({"preset": "en50318-2002"}),),
-                                     time_step_s=2.5e-4, **common))
+    line = {"line": "en50318-2002", "element_length_m": 1.0}
+    pans = [{"preset": "en50318-2002"}]
+    ref = run_scenario(scenario_in_code(catenary=line, pantographs=pans, time_step_s=2.5e-4,
+                                        **common), "direct").ts
     converged = evaluate(ref, (5, 6), 20.0, V)[0]["std"]
-    mono = run_direct(DirectRunConfig(catenary={"line": "en50318-2002", "element_length_m": 1.0},
-                                      pantographs=(PantographSlot({"preset": "en50318-2002"}),),
-                                      time_step_s=1e-3, **common))
-    algorithms = sys.argv[1:] or ALGORITHMS
+    mono = run_scenario(scenario_in_code(catenary=line, pantographs=pans, time_step_s=1e-3,
+                                         **common), "direct").ts
+    algorithms = sys.argv[1:] or list(FMU_ALGORITHMS)
     rows, diffs = {}, {}
     for algo in algorithms:
         for h_ms in STEPS_MS:
             h = h_ms * 1e-3
             integ = h if algo == "predicted-implicit" else min(h, 1e-3)
             try:
-                ts = run_fmus(FmuRunConfig(
-                    catenary_fmu=fmus["Catenary"],
-                    catenary_parameters={"line": "en50318-2002", "element_length": 1.0,
-                                         "time_step": integ},
-                    pantographs=(FmuPantograph(fmus["Pantograph"], {"preset": "en50318-2002"}),),
-                    time_step_s=h, algorithm=algo, **common))
+                ts = fmu_run(fmus, {"line": "en50318-2002", "element_length": 1.0,
+                                    "time_step": integ},
+                             scenario_in_code(catenary=line, pantographs=pans, time_step_s=h,
+                                              algorithm=algo, **common))
                 rows[algo, h_ms] = evaluate(ts, (5, 6), 20.0, V)[0]["std"]
                 if h_ms == 1.0:
                     inside = mono.x_m[:, 0] <= 400.0

@@ -15,8 +15,8 @@ Stages (each writes CSV tables to docs/seed-presag/investigation/):
   variants  H5: pre-sag through the end droppers, steady arm without static load (line files
             extending seed-base, written under results/presag-investigation/variants/)
 
-Everything goes through the project's modules (orchestrator.run.load_run_scenario,
-run_direct_driver, orchestrator.evaluation.evaluate, catenary_fmu.statics.form_find); no model
+Everything goes through the project's modules (orchestrator.scenario.load_run_scenario,
+run_scenario, orchestrator.analysis.evaluation.evaluate, catenary_fmu.statics.form_find); no model
 code is copied. A fresh checkout reruns every dynamic run (148, about 30 min on one core).
 """
 
@@ -34,8 +34,9 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
-from orchestrator.evaluation import evaluate  # noqa: E402
-from orchestrator.run import load_run_scenario, run_direct_driver  # noqa: E402
+from orchestrator.analysis.evaluation import evaluate  # noqa: E402
+from orchestrator.runs.drivers import run_scenario  # noqa: E402
+from orchestrator.scenario import load_run_scenario  # noqa: E402
 
 OUT = ROOT / "docs" / "seed-presag" / "investigation"
 STUDY = ROOT / "docs" / "seed-presag"
@@ -235,7 +236,7 @@ def run_case(cls: str, speed: float, presag: float, pantograph: str = "dsa380",
         return json.loads(path.read_text())
     t0 = time.perf_counter()
     scenario, _ = load_run_scenario(base, ov)
-    outcome = run_direct_driver(scenario)
+    outcome = run_scenario(scenario, "direct")
     rec = {"class": cls, "speed_km_h": float(speed), "presag_per_mille": float(presag),
            "pantograph": pantograph, "extra": list(extra), "overrides": list(ov)}
     if outcome.error:
@@ -534,7 +535,7 @@ HARMONIC_CASES = [("base", v, p, pan) for pan in ("dsa380", "en50318-2002")
 def force_profile(cls, speed, presag, pantograph="dsa380"):
     """The filtered contact force (EN 50367 filter of orchestrator.metrics) on a 0.25 m grid of
     the evaluation section, cached."""
-    from orchestrator.metrics import lowpass_zero_phase
+    from orchestrator.analysis.metrics import lowpass_zero_phase
 
     base = SCEN / f"seed-{cls}-330.toml"
     ov = overrides_of(speed, presag, pantograph)
@@ -542,7 +543,7 @@ def force_profile(cls, speed, presag, pantograph="dsa380"):
     if path.exists():
         return json.loads(path.read_text())
     scenario, _ = load_run_scenario(base, ov)
-    outcome = run_direct_driver(scenario)
+    outcome = run_scenario(scenario, "direct")
     ts = outcome.ts
     std = evaluate(ts, scenario.evaluation_spans, scenario.cutoff_hz, scenario.speed_m_s)[0]
     x0, x1 = std["section_m"]

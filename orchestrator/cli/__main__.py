@@ -1,0 +1,7 @@
+"""`python -m orchestrator.cli ...` is `ocl-cosim ...`."""
+
+import sys
+
+from . import main
+
+sys.exit(main())

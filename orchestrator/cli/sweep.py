@@ -1,0 +1,47 @@
+"""`ocl-cosim sweep SWEEP.toml [--out DIR] [--workers N] [--scheduler ADDRESS]`: a grid of runs
+(`studies/sweep.py`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..studies import sweep as sweep_study
+from ..studies.sweep import SweepError, load_sweep, run_sweep
+from .progress import error, say
+
+
+def sweep_doc() -> str:
+    return sweep_study.__doc__.split("\n\n")[0]
+
+
+def register(sub) -> None:
+    p = sub.add_parser("sweep", help="a grid of runs in parallel, resumable, one result table",
+                       description=sweep_doc())
+    p.add_argument("sweep", help="sweep file (TOML)")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="results folder (default results/sweep-NAME)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="local worker processes (default: the number of CPUs)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="a dask.distributed scheduler to run on instead (tcp://host:8786)")
+    p.set_defaults(handler=main)
+
+
+def main(args) -> int:
+    if args.workers is not None and args.workers < 1:
+        error(f"--workers: expected at least 1, got {args.workers}")
+        return 2
+    try:
+        sweep = load_sweep(args.sweep)
+    except SweepError as exc:
+        error(str(exc))
+        return 2
+    out = Path(args.out or f"results/sweep-{sweep.name}")
+    try:
+        rows = run_sweep(sweep, out, args.workers, args.scheduler, say=say)
+    except SweepError as exc:
+        error(str(exc))
+        return 2
+    failed = [r for r in rows if r.get("status") != "ok"]
+    print(f"{len(rows) - len(failed)} of {len(rows)} runs ok; table: {out / 'results.csv'}")
+    return 0 if not failed else 1

@@ -1,0 +1,57 @@
+"""Our FMUs for a run: where they are (`--fmu-dir`, `$OCL_COSIM_FMU_DIR`, else fmus/ at the
+repository root), built first when missing or stale, and their record for run.json (path,
+SHA-256, build record)."""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+from pathlib import Path
+from typing import Mapping
+
+from ..build.fmus import build_fmus, fmu_is_stale, read_build_record
+
+log = logging.getLogger(__name__)
+
+FMU_DIR_ENV = "OCL_COSIM_FMU_DIR"
+REPO_FMU_DIR = Path(__file__).resolve().parents[2] / "fmus"
+MODELS = ("Catenary", "Pantograph")
+
+
+def fmu_dir(explicit: str | os.PathLike | None = None) -> Path:
+    """--fmu-dir, else $OCL_COSIM_FMU_DIR, else fmus/ at the repository root."""
+    if explicit:
+        return Path(explicit)
+    if os.environ.get(FMU_DIR_ENV):
+        return Path(os.environ[FMU_DIR_ENV])
+    return REPO_FMU_DIR
+
+
+def stale_reasons(folder: Path, n_pantographs: int) -> list[str]:
+    """Why the FMUs in folder must be (re)built; empty when they are current."""
+    reasons = []
+    for model in MODELS:
+        path = folder / f"{model}.fmu"
+        if not path.exists():
+            reasons.append(f"{path.name} is missing")
+        elif fmu_is_stale(path, min_slots=n_pantographs if model == "Catenary" else None):
+            reasons.append(f"{path.name} is stale (other sources or builder, too few slots, or "
+                           "not built by ocl-cosim)")
+    return reasons
+
+
+def prepare_fmus(folder: Path, n_pantographs: int, say=log.info) -> dict[str, Path]:
+    """Catenary.fmu and Pantograph.fmu in folder, built first if missing or stale. Raises
+    build.fmus.FmuBuildError."""
+    reasons = stale_reasons(folder, n_pantographs)
+    if reasons:
+        say(f"building FMUs into {folder}: {'; '.join(reasons)}")
+        return build_fmus(folder, slots=max(2, n_pantographs))
+    return {model: folder / f"{model}.fmu" for model in MODELS}
+
+
+def fmu_record(paths: Mapping[str, Path]) -> dict:
+    return {model: {"path": str(Path(p).resolve()),
+                    "sha256": hashlib.sha256(Path(p).read_bytes()).hexdigest(),
+                    "build_record": read_build_record(p)} for model, p in paths.items()}

@@ -1,0 +1,37 @@
+"""The slave of an FMU file, whichever FMI version it is: `open_slave(path, name)`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .base import SlaveError
+from .fmi2 import FmuSlave
+from .fmi3 import Fmu3Slave
+
+
+def fmi_version(path: str | Path) -> str:
+    """The fmiVersion attribute of the FMU's model description (zip archive or folder)."""
+    import zipfile
+    from xml.etree import ElementTree as ET
+
+    p = Path(path)
+    try:
+        if p.is_dir():
+            root = ET.parse(p / "modelDescription.xml").getroot()
+        else:
+            with zipfile.ZipFile(p) as zf:
+                root = ET.fromstring(zf.read("modelDescription.xml"))
+    except (OSError, KeyError, zipfile.BadZipFile, ET.ParseError) as exc:
+        raise SlaveError(f"{p}: not a readable FMU ({type(exc).__name__}: {exc})") from None
+    return root.get("fmiVersion") or ""
+
+
+def open_slave(path: str | Path, instance_name: str):
+    """The slave of the FMU at path: FmuSlave for FMI 2.0, fmi3.Fmu3Slave for FMI 3.0."""
+    version = fmi_version(path)
+    if version.startswith("2"):
+        return FmuSlave(path, instance_name)
+    if version.startswith("3"):
+        return Fmu3Slave(path, instance_name)
+    raise SlaveError(f"{path}: FMI version {version or '(none)'!r} is not supported "
+                     "(expected FMI 2.0 or 3.0)", instance_name)

@@ -1,0 +1,184 @@
+"""The roles an FMU can serve (pantograph, catenary) and the check of an interface against one.
+
+A role is a list of role variables (name, causality, unit, required); `check_role(interface,
+role, mapping)` -> `RoleCheck(ok, problems, mapping, conversions, warnings, slots)` with every
+problem at once. `RoleCheck.mapping` is {role variable: FMU variable}; `RoleCheck.conversions` is
+{role variable: (scale, offset)} from the FMU's unit to the role's: value_role = scale *
+value_fmu + offset (an input is set as (value_role - offset) / scale). An FMU variable without a
+unit is accepted with a warning ("no unit declared; assumed m"); a declared unit that is unknown,
+or of another kind than the role's, is a problem. Units are converted by `units.py`.
+
+Roles: pantograph (inputs `wire_height` [m], `wire_velocity` [m/s], `speed` [m/s]; outputs
+`contact_force` [N], `head_height` [m]; optional output `head_velocity` [m/s], optional inputs
+`wire_height_rate` [m/s], `wire_height_free` [m], `wire_compliance` [m/N], `uplift_change` [N]
+for scenario events that change the uplift); catenary, per slot k (slots counted from the names
+`pantograph_k.*` and from the mapping): inputs `pantograph_k.x` [m], `pantograph_k.force` [N];
+outputs `pantograph_k.wire_height` [m], `pantograph_k.wire_velocity` [m/s].
+
+FMI 2.0 and FMI 3.0 co-simulation FMUs can serve (FMI 3.0: Float64 or Float32 is the role's Real
+type, units on the variable or its declared type, UnitDefinitions with factor and offset as in
+2.0); an FMU without a CoSimulation element (model exchange only) serves no role.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Mapping
+
+from . import units
+from .base import Variable
+
+if TYPE_CHECKING:
+    from .interface import Interface
+
+ROLE_NAMES = ("pantograph", "catenary")
+REAL_TYPES = ("Real", "Float64", "Float32")
+@dataclass(frozen=True)
+class RoleVariable:
+    name: str
+    causality: str  # input | output
+    unit: str
+    required: bool = True
+
+
+PANTOGRAPH = (
+    RoleVariable("wire_height", "input", "m"),
+    RoleVariable("wire_velocity", "input", "m/s"),
+    RoleVariable("speed", "input", "m/s"),
+    RoleVariable("contact_force", "output", "N"),
+    RoleVariable("head_height", "output", "m"),
+    RoleVariable("head_velocity", "output", "m/s", required=False),
+    RoleVariable("wire_height_rate", "input", "m/s", required=False),
+    RoleVariable("wire_height_free", "input", "m", required=False),
+    RoleVariable("wire_compliance", "input", "m/N", required=False),
+    RoleVariable("uplift_change", "input", "N", required=False),
+)
+CATENARY_SLOT = (("x", "input", "m"), ("force", "input", "N"),
+                 ("wire_height", "output", "m"), ("wire_velocity", "output", "m/s"))
+_SLOT_RE = re.compile(r"^pantograph_(\d+)\.(x|force|wire_height|wire_velocity)$")
+
+
+def catenary_slot(k: int) -> tuple[RoleVariable, ...]:
+    return tuple(RoleVariable(f"pantograph_{k}.{f}", c, u) for f, c, u in CATENARY_SLOT)
+
+
+@dataclass
+class RoleCheck:
+    ok: bool
+    problems: list[str]
+    mapping: dict[str, str]
+    conversions: dict[str, tuple[float, float]]
+    warnings: list[str] = field(default_factory=list)
+    slots: int | None = None  # catenary: the pantograph slots found
+
+
+# -- checking -----------------------------------------------------------------------------------
+def role_variables(interface: Interface, role: str,
+                   mapping: Mapping[str, str] | None = None) -> tuple[RoleVariable, ...]:
+    """The role's variables; for the catenary, every slot found in the FMU or the mapping."""
+    if role == "pantograph":
+        return PANTOGRAPH
+    if role == "catenary":
+        return tuple(rv for k in _slots(interface, mapping or {}) for rv in catenary_slot(k))
+    raise ValueError(f"unknown role {role!r} (roles: {', '.join(ROLE_NAMES)})")
+
+
+def _slots(interface: Interface, mapping: Mapping[str, str]) -> list[int]:
+    found = {int(m.group(1)) for name in (*(v.name for v in interface.variables), *mapping)
+             if (m := _SLOT_RE.match(name))}
+    found.discard(0)
+    return sorted(found) or [1]
+
+
+def check_role(interface: Interface, role: str,
+               mapping: Mapping[str, str] | None = None) -> RoleCheck:
+    """Whether `interface` can serve as `role`, with every problem; `mapping` overrides the
+    default FMU variable name (= the role variable's name) of some role variables."""
+    mapping = dict(mapping or {})
+    problems: list[str] = []
+    warnings: list[str] = []
+    version = interface.fmi_version
+    fmi3 = version.startswith("3")
+    real = "Float64" if fmi3 else "Real"  # the role's type in the FMU's own terms
+    if not (fmi3 or version.startswith("2")):
+        problems.append(f"FMI {version}: not supported (FMI 2.0 or 3.0 only)")
+    if not interface.co_simulation:
+        problems.append("no co-simulation interface"
+                        + (" (model exchange only)" if interface.model_exchange else ""))
+    else:
+        if interface.capabilities.get("needsExecutionTool"):
+            warnings.append("needsExecutionTool is true: the FMU needs an external tool")
+        if not interface.capabilities.get("canGetAndSetFMUstate"):
+            warnings.append("canGetAndSetFMUstate is false: a master cannot roll back a step")
+
+    spec = role_variables(interface, role, mapping)
+    known = {rv.name for rv in spec}
+    for key in mapping:
+        if key not in known:
+            problems.append(f"--map {key}={mapping[key]}: {key} is no variable of the {role} "
+                            f"role (role variables: {', '.join(sorted(known))})")
+    result_map: dict[str, str] = {}
+    conversions: dict[str, tuple[float, float]] = {}
+    for rv in spec:
+        explicit = rv.name in mapping
+        name = mapping.get(rv.name, rv.name)
+        var = interface.variable(name)
+        label = f"{rv.name}" if name == rv.name else f"{rv.name} (mapped to {name})"
+        if var is None:
+            if explicit:
+                problems.append(f"{label}: the FMU has no variable named {name!r}")
+            elif rv.required:
+                problems.append(f"{rv.name}: missing (a {real} {rv.causality} [{rv.unit}]; "
+                                f"map another variable with --map {rv.name}=NAME)")
+            continue
+        own: list[str] = []
+        if var.causality != rv.causality:
+            own.append(f"{label}: causality {var.causality}, expected {rv.causality}")
+        if var.type not in REAL_TYPES:
+            own.append(f"{label}: type {var.type}, expected {real}")
+        conv, unit_problem, unit_warning = (_unit_conversion(interface, var, rv)
+                                            if var.type in REAL_TYPES else (None, None, None))
+        if unit_problem:
+            own.append(f"{label}: {unit_problem}")
+        if not rv.required and not explicit and own:
+            warnings.extend(f"optional {p}; not used" for p in own)
+            continue
+        problems.extend(own)
+        if unit_warning:
+            warnings.append(f"{label}: {unit_warning}")
+        result_map[rv.name] = name
+        if conv is not None:
+            conversions[rv.name] = conv
+    slots = len(_slots(interface, mapping)) if role == "catenary" else None
+    return RoleCheck(not problems, problems, result_map, conversions, warnings, slots)
+
+
+def _unit_conversion(interface: Interface, var: Variable, rv: RoleVariable):
+    """(conversion or None, problem or None, warning or None) from var's unit to rv's."""
+    unit = var.unit
+    if unit is None or unit == "":
+        return (1.0, 0.0), None, f"no unit declared; assumed {rv.unit}"
+    if unit in units.UNITS:
+        try:
+            return units.conversion(unit, rv.unit), None, None
+        except units.UnitError as exc:
+            return None, f"unit {exc}", None
+    definition = interface.unit_definitions.get(unit)
+    if definition is not None and definition.has_base:
+        try:
+            conv = units.conversion_from_base(definition.exponents, definition.factor,
+                                              definition.offset, rv.unit, unit)
+            return conv, None, f"unit {unit!r} converted from its BaseUnit definition"
+        except units.UnitError as exc:
+            return None, f"unit {exc}", None
+    return None, (f"unit {unit!r} is unknown and has no BaseUnit definition to convert it "
+                  f"to {rv.unit!r}"), None
+
+
+def role_unit(role_name: str) -> str:
+    """The unit of a role variable ('pantograph_2.force' -> 'N'), '?' if unknown."""
+    m = _SLOT_RE.match(role_name)
+    if m:
+        return next(u for f, _, u in CATENARY_SLOT if f == m.group(2))
+    return next((rv.unit for rv in PANTOGRAPH if rv.name == role_name), "?")

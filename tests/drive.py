@@ -1,0 +1,43 @@
+"""Runs made in code for the tests: a scenario in code through the direct driver, or our FMUs
+opened as slaves and run by the master's execution (so a test can reach into the system)."""
+
+from __future__ import annotations
+
+from orchestrator.master.execution import Execution
+from orchestrator.master.fmu_system import FmuSystem
+from orchestrator.runs.drivers import run_scenario
+from orchestrator.scenario import scenario_in_code
+from orchestrator.slaves.opening import open_slave
+
+
+def direct_run(catenary, pantographs, **run):
+    """The time series of the direct (monolithic) driver; `run`: speed_m_s, start_m, end_m,
+    time_step_s, events, ... (scenario_in_code's keywords)."""
+    outcome = run_scenario(scenario_in_code(catenary=catenary, pantographs=pantographs, **run),
+                           "direct")
+    if outcome.status != "done":
+        raise RuntimeError(outcome.error)
+    return outcome.ts
+
+
+def fmu_execution(catenary_fmu, catenary_parameters, pantographs, **run):
+    """(Execution, FmuSystem) of Catenary.fmu and pantograph FMUs: `pantographs` is a list of
+    (fmu path, its parameters, offset_m); the caller closes the system."""
+    cat = open_slave(catenary_fmu, "catenary")
+    pans = [open_slave(fmu, f"pantograph_{k + 1}") for k, (fmu, _, _) in enumerate(pantographs)]
+    system = FmuSystem(cat, pans, catenary_parameters, [p for _, p, _ in pantographs])
+    scenario = scenario_in_code(catenary={}, pantographs=[{"offset_m": o}
+                                                          for _, _, o in pantographs], **run)
+    return Execution(scenario, system), system
+
+
+def fmu_run(catenary_fmu, catenary_parameters, pantographs, compliant=None, **run):
+    """The time series of an FMU run (see fmu_execution); `compliant` overrides whether the
+    pantographs are taken to solve the contact themselves."""
+    execution, system = fmu_execution(catenary_fmu, catenary_parameters, pantographs, **run)
+    try:
+        if compliant is not None:
+            system.compliant = compliant
+        return execution.run()
+    finally:
+        system.close()
