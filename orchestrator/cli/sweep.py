@@ -8,6 +8,7 @@ from pathlib import Path
 from ..studies import sweep as sweep_study
 from ..studies.sweep import SweepError, load_sweep, run_sweep
 from .progress import error, say
+from .signals import StopRequest
 
 
 def sweep_doc() -> str:
@@ -24,6 +25,9 @@ def register(sub) -> None:
                    help="local worker processes (default: the number of CPUs)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="a dask.distributed scheduler to run on instead (tcp://host:8786)")
+    p.add_argument("--retry-failed", action="store_true",
+                   help="run again the points stored as failed (finished points are kept; "
+                        "interrupted ones are always run again)")
     p.set_defaults(handler=main)
 
 
@@ -37,11 +41,18 @@ def main(args) -> int:
         error(str(exc))
         return 2
     out = Path(args.out or f"results/sweep-{sweep.name}")
-    try:
-        rows = run_sweep(sweep, out, args.workers, args.scheduler, say=say)
-    except SweepError as exc:
-        error(str(exc))
-        return 2
+    with StopRequest() as stop:
+        try:
+            rows = run_sweep(sweep, out, args.workers, args.scheduler, say=say, stop=stop,
+                             retry_failed=args.retry_failed)
+        except SweepError as exc:
+            error(str(exc))
+            return 2
+    if stop():
+        n_done = sum(r.get("status") not in ("not run",) for r in rows)
+        error(f"interrupted ({stop.signal}): {n_done} of {len(rows)} runs stored in "
+              f"{out / 'runs'}; the same command resumes")
+        return 130
     failed = [r for r in rows if r.get("status") != "ok"]
     print(f"{len(rows) - len(failed)} of {len(rows)} runs ok; table: {out / 'results.csv'}")
     return 0 if not failed else 1

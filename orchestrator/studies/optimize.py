@@ -23,7 +23,8 @@ import tomllib
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from .sweep import Sweep, SweepError, load_sweep, run_point, toml_value
+from .sweep import Sweep, SweepError, load_sweep, toml_value
+from .workers import run_point
 
 log = logging.getLogger(__name__)
 

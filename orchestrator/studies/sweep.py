@@ -13,7 +13,10 @@ with a list of values; the grid is their product::
 
 Each run is stored in DIR/runs/<key>.json the moment it finishes (key: a hash of the base
 scenario's text, the driver and the run's overrides), so a sweep that is killed and started
-again skips every finished run and loses none. At the end DIR/results.csv and .parquet hold one
+again skips every finished run and loses none. A run that is stopped (Ctrl-C, SIGTERM to the
+sweep, its process killed) is not stored, so a resumed sweep redoes it; runs stored as failed
+are redone with `--retry-failed`. Stopping the sweep's process ends its workers: at once when
+it is signalled, after their current run when it is killed. At the end DIR/results.csv and .parquet hold one
 row per run (axes values, statistics of each pantograph, status, wall time). Runs go to a local
 process pool (--workers, default the CPU count) or to a dask.distributed scheduler
 (--scheduler tcp://HOST:8786; see docs/sweeps.md).
@@ -31,18 +34,15 @@ import math
 import os
 import time
 import tomllib
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
-from ..analysis.evaluation import evaluate
 from ..analysis.quantities import QUANTITIES
 from ..problems import InputProblems
-from ..runs.drivers import run_scenario
 from ..runs.fmus import fmu_dir, prepare_fmus
-from ..runs.systems import InputError
 from ..scenario import ScenarioError, SetError, load_run_scenario
+from .workers import PoolError, run_dask, run_pool
 
 log = logging.getLogger(__name__)
 
@@ -144,54 +144,39 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
     return sweep
 
 
-def run_point(base: str, driver: str, overrides: tuple[str, ...], fmus: dict | None,
-              result_path: str) -> dict:
-    """One run of the grid (in a worker): scenario, driver, statistics, stored at once."""
-    t0 = time.perf_counter()
-    row: dict[str, Any] = {"overrides": list(overrides)}
-    try:
-        scenario, _ = load_run_scenario(base, overrides)
-        outcome = run_scenario(scenario, driver,
-                               {k: Path(v) for k, v in fmus.items()} if fmus else None)
-        if outcome.status != "done":
-            row.update(status="failed", error=outcome.error)
-        else:
-            metrics = evaluate(outcome.ts, scenario.evaluation_spans, scenario.cutoff_hz,
-                               scenario.speed_m_s)
-            row.update(status="ok", metrics=metrics)
-    except (InputError, ScenarioError, ValueError) as exc:
-        row.update(status="failed", error=str(exc))
-    row["wall_time_s"] = time.perf_counter() - t0
-    tmp = Path(result_path).with_suffix(".tmp")
-    tmp.write_text(json.dumps(row, default=float))
-    tmp.replace(result_path)  # atomic: a killed sweep never leaves half a result
-    return row
-
-
 def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, scheduler: str | None = None,
-              say=log.info) -> list[dict]:
+              say=log.info, stop: Callable[[], bool] | None = None,
+              retry_failed: bool = False) -> list[dict]:
+    """Every point of the grid not yet stored (with `retry_failed` also those stored as
+    failed), stored as each finishes; the table of all points. When `stop()` becomes true the
+    running points end at their next step and are not stored (a resumed sweep redoes them);
+    the table then shows them as "not run"."""
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
     points = sweep.points()
-    todo, rows = [], {}
+    todo, rows, retried = [], {}, 0
     for overrides in points:
         path = runs_dir / f"{sweep.key(overrides)}.json"
-        if path.exists():
-            rows[overrides] = json.loads(path.read_text())
+        row = _stored(path)
+        if row is not None and not (retry_failed and row.get("status") != "ok"):
+            rows[overrides] = row
         else:
+            retried += row is not None
             todo.append((overrides, str(path)))
     say(f"sweep {sweep.name}: {len(points)} runs, {len(points) - len(todo)} already done, "
-        f"{len(todo)} to run")
+        f"{len(todo)} to run" + (f" ({retried} failed before, run again)" if retried else ""))
     fmus = None
     if todo and sweep.driver in ("fmu", "in-process"):
         n_pans = max(len(load_run_scenario(sweep.base, o)[0].pantographs) for o, _ in todo)
-        fmus = {k: str(v) for k, v in prepare_fmus(fmu_dir(), n_pans,
-                                                   say=say).items()}
+        fmus = {k: str(v) for k, v in prepare_fmus(fmu_dir(), n_pans, say=say).items()}
     done = 0
     t0 = time.perf_counter()
 
     def report(overrides, row):
         nonlocal done
+        if row.get("status") == "interrupted":
+            say(f"  interrupted, not stored: {' '.join(overrides)}")
+            return
         done += 1
         rows[overrides] = row
         std = row.get("metrics", [{}])[0].get("std") if row.get("status") == "ok" else None
@@ -202,56 +187,34 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, scheduler: st
             f"{elapsed:.0f} s, about {eta:.0f} s to go) {' '.join(overrides)}: "
             + (f"std {std:.2f} N" if std is not None else row.get("error", "failed")))
 
-    if scheduler:
-        try:
-            from distributed import Client
-        except ImportError:
-            raise SweepError("--scheduler needs dask.distributed: pip install "
-                             "'dask[distributed]'") from None
-        _check_reachable(scheduler)
-        try:
-            client = Client(scheduler, timeout=30)
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise SweepError(f"--scheduler {scheduler}: cannot connect to a dask scheduler "
-                             f"there ({exc}); start one with `dask scheduler` (docs/sweeps.md)"
-                             ) from None
-        try:
-            futures = {client.submit(run_point, str(sweep.base), sweep.driver, o, fmus, p,
-                                     pure=False): o for o, p in todo}
-            from distributed import as_completed as dask_completed
-            for fut in dask_completed(futures):
-                report(futures[fut], fut.result())
-        finally:
-            client.close()
-    elif todo:
-        with ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
-            futures = {pool.submit(run_point, str(sweep.base), sweep.driver, o, fmus, p): o
-                       for o, p in todo}
-            for fut in as_completed(futures):
-                report(futures[fut], fut.result())
+    complete = True
+    try:
+        if todo:
+            complete = (run_dask(todo, sweep, fmus, scheduler, report, stop) if scheduler
+                        else run_pool(todo, sweep, fmus, workers, report, stop))
+    except PoolError as exc:
+        raise SweepError(str(exc)) from None
     wall = time.perf_counter() - t0
-    table = [rows[o] for o in points]
+    table = [rows.get(o, {"overrides": list(o), "status": "not run"}) for o in points]
     write_table(sweep, table, out)
-    say(f"sweep {sweep.name}: {len(todo)} runs in {wall:.1f} s; results in {out}")
+    if complete:
+        say(f"sweep {sweep.name}: {len(todo)} runs in {wall:.1f} s; results in {out}")
+    else:
+        say(f"sweep {sweep.name}: stopped after {done} of {len(todo)} runs ({wall:.1f} s); "
+            f"what finished is stored in {out / 'runs'}: run the same command again to "
+            "resume")
     return table
 
 
-def _check_reachable(address: str) -> None:
-    """A SweepError at once when nothing listens at a tcp://HOST:PORT scheduler address (dask
-    itself retries until its timeout)."""
-    import socket
-    from urllib.parse import urlsplit
-
-    parts = urlsplit(address if "://" in address else f"tcp://{address}")
-    if parts.scheme != "tcp" or not parts.hostname or not parts.port:
-        raise SweepError(f"--scheduler {address}: expected tcp://HOST:PORT (e.g. "
-                         "tcp://head-node:8786)")
+def _stored(path: Path) -> dict | None:
+    """A stored run's row, None when there is none (or it cannot be read: it is redone)."""
     try:
-        socket.create_connection((parts.hostname, parts.port), timeout=10).close()
-    except OSError as exc:
-        raise SweepError(f"--scheduler {address}: cannot connect to a dask scheduler there "
-                         f"({exc.strerror or exc}); start one with `dask scheduler` "
-                         "(docs/sweeps.md)") from None
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError):
+        log.warning("%s cannot be read; the run is done again", path)
+        return None
 
 
 def write_table(sweep: Sweep, rows: list[dict], out: Path) -> None:
