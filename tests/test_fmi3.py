@@ -212,7 +212,8 @@ def test_every_problem_of_a_bad_map_is_listed_before_the_run(fmu3, tmp_path):
     code, _, err = ocl("run", path, "--out", tmp_path / "out", "--fmu-dir", fmu3["dir"])
     assert code == 2, err
     assert "Traceback" not in err
-    assert "3 problems" in err  # F_contact is both an output and in N
+    assert "4 problems" in err  # F_contact: an output, in N, and contact_force's variable too
+    assert "wire_velocity and contact_force are mapped to one variable, 'F_contact'" in err
     assert "wire_height (mapped to z_nope): the FMU has no variable named 'z_nope'" in err
     assert "wire_velocity (mapped to F_contact): causality output, expected input" in err
     assert "wire_velocity (mapped to F_contact): unit" in err and "cannot be converted" in err

@@ -122,7 +122,8 @@ def test_catenary_fmu_is_a_catenary_not_a_pantograph(ours, capsys):
     panto = check_role(interface, "pantograph", {})
     assert not panto.ok
     # pantograph_k.wire_height exists, but no plain wire_height: each required variable listed
-    assert len(panto.problems) == 5
+    # (a pantograph needs only wire_height in and contact_force out; the rest is optional)
+    assert len(panto.problems) == 2
     assert all("missing" in p for p in panto.problems)
 
     code, out, _ = run(capsys, ours["Catenary"], "--role", "pantograph", "--json")
@@ -132,7 +133,7 @@ def test_catenary_fmu_is_a_catenary_not_a_pantograph(ours, capsys):
                          "roles"}
     assert list(data["roles"]) == ["pantograph"]
     assert data["roles"]["pantograph"]["ok"] is False
-    assert len(data["roles"]["pantograph"]["problems"]) == 5
+    assert len(data["roles"]["pantograph"]["problems"]) == 2
     x = next(v for v in data["variables"] if v["name"] == "pantograph_1.x")
     assert (x["causality"], x["type"], x["unit"]) == ("input", "Real", "m")
 
@@ -160,7 +161,7 @@ def test_vendor_pantograph_with_map_and_conversions(vendor, capsys):
 def test_vendor_without_map_lists_every_missing_variable(vendor, capsys):
     code, out, _ = run(capsys, vendor, "--role", "pantograph")
     assert code == 1
-    assert "NOT USABLE, 5 problems" in out
+    assert "NOT USABLE, 2 problems" in out  # wire_height and contact_force: the required ones
     assert "--map wire_height=NAME" in out
 
 
@@ -184,8 +185,8 @@ def test_unit_known_only_by_its_base_unit_definition(vendor_raw, tmp_path):
 
 def test_vendor_problems_all_at_once(vendor_raw, tmp_path, capsys):
     """A missing mapped variable, an output where an input is needed (whose unit N is also no
-    length), a unit that cannot be converted (z_head in s) and an unknown unit without a
-    definition: every one listed, exit 1."""
+    length), two roles on one variable, a unit that cannot be converted (z_head in s) and an
+    unknown unit without a definition: every one listed, exit 1."""
     fmu = rewrite(vendor_raw, tmp_path / "bad.fmu", with_units(
         {**VENDOR_UNITS, "z_head": "s", "v_train": "furlong/fortnight"}))
     code, out, _ = run(capsys, fmu, "--role", "pantograph",
@@ -200,11 +201,12 @@ def test_vendor_problems_all_at_once(vendor_raw, tmp_path, capsys):
         "wire_velocity (mapped to nope): the FMU has no variable named 'nope'",
         "speed (mapped to v_train): unit 'furlong/fortnight' is unknown",
         "head_height (mapped to z_head): unit 's' (time) cannot be converted to 'm'",
+        "wire_height and contact_force are mapped to one variable, 'F_contact'",
     ]
     for text in expected:
         assert any(text in p for p in problems), (text, out)
     assert f"NOT USABLE, {len(problems)} problems" in out
-    assert len(problems) == 5
+    assert len(problems) == 6
 
 
 def test_wire_height_in_seconds_is_a_problem(vendor_raw, tmp_path):
@@ -273,10 +275,11 @@ def test_model_exchange_only(tmp_path, capsys):
     assert code == 1
     assert "model identifiers: modelExchange MeOnly" in out and "co-simulation: no" in out
     for text in ("no co-simulation interface (model exchange only)",
-                 "speed: type Integer, expected Real",
-                 "contact_force: unit 'm' (length) cannot be converted to 'N'",
-                 "wire_velocity: missing", "head_height: missing"):
+                 "contact_force: unit 'm' (length) cannot be converted to 'N'"):
         assert f"  - {text}" in out, (text, out)
+    # optional roles: a wrong one is not used (a warning), a missing one is not a problem
+    assert "warning: optional speed: type Integer, expected Real; not used" in out
+    assert "  - wire_velocity: missing" not in out and "  - head_height: missing" not in out
     data = json.loads(run(capsys, fmu, "--json")[1])
     assert data["co_simulation"] is False and data["capabilities"] == {}
     assert data["roles"]["pantograph"]["ok"] is False

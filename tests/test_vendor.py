@@ -193,10 +193,12 @@ def test_mapped_slave_converts_skips_optional_inputs_and_delegates():
     p.do_step(0.0, 1e-3)
     assert fake.steps == [(0.0, 1e-3)] and p.name == "pantograph_1"
     # rollback is reported as the FMU has it; without the wire-height rate the master does no
-    # trial steps against the prediction (FmuRun._choose_algorithm looks for the role)
+    # trial steps against the prediction (master/choice.py looks for the role)
     assert p.can_get_set_state and "wire_height_rate" not in p.variables
-    with pytest.raises(SlaveError, match="maps no variable to head_velocity"):
-        p.get_real(["head_velocity"])
+    # an optional output the vendor lacks reads as NaN; any other unmapped one is an error
+    assert np.isnan(p.get_real(["head_velocity"])[0])
+    with pytest.raises(SlaveError, match="maps no variable to wire_compliance"):
+        p.get_real(["wire_compliance"])
     with pytest.raises(SlaveError, match="no variable named nope"):
         MappedSlave(fake, {"wire_height": "nope"}, {})
 
@@ -233,7 +235,8 @@ def test_every_mapping_problem_is_listed_before_the_run(fmus, tmp_path):
     code, _, err = ocl("run", path, "--out", tmp_path / "out", "--fmu-dir", fmus["dir"])
     assert code == 2, err
     assert "Traceback" not in err
-    assert "4 problems" in err  # F_contact is both an output and in N
+    assert "5 problems" in err  # F_contact: an output, in N, and contact_force's variable too
+    assert "wire_velocity and contact_force are mapped to one variable, 'F_contact'" in err
     assert "wire_height (mapped to z_nope): the FMU has no variable named 'z_nope'" in err
     assert "wire_velocity (mapped to F_contact): causality output, expected input" in err
     assert "speed (mapped to v_train): unit" in err and "cannot be converted" in err

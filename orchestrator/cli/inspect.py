@@ -72,6 +72,7 @@ def to_json(interface: Interface, checks: Mapping[str, RoleCheck]) -> dict:
         "variables": [asdict(v) for v in interface.variables],
         "warnings": interface.warnings,
         "roles": {r: {"ok": c.ok, "problems": c.problems, "warnings": c.warnings,
+                      "costs": c.costs,
                       "mapping": c.mapping,
                       "conversions": {k: {"scale": s, "offset": o}
                                       for k, (s, o) in c.conversions.items()},
@@ -120,6 +121,8 @@ def format_text(interface: Interface, checks: Mapping[str, RoleCheck]) -> str:
             out.extend(f"  - {p}" for p in c.problems)
         for w in c.warnings:
             out.append(f"  warning: {w}")
+        for note in c.costs:
+            out.append(f"  {note}")
         for rname, fname in c.mapping.items():  # what is not the default, one to one
             scale, offset = c.conversions.get(rname, (1.0, 0.0))
             if fname == rname and (scale, offset) == (1.0, 0.0):

@@ -18,7 +18,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..scenario.events import UpliftEvent
+from ..scenario.events import SpeedEvent, UpliftEvent
 from .choice import choose_algorithm
 from .observers import ProgressObserver, Recorder
 from .schedule import schedule_of
@@ -57,6 +57,7 @@ class Execution:
                 wanted |= (set(range(system.n_pantographs)) if e.pantographs is None
                            else set(e.pantographs))
         system.check_uplift_inputs(sorted(wanted))
+        system.check_speed_events(any(isinstance(e, SpeedEvent) for e in scenario.events))
         self.manipulated = sorted(wanted)
 
     def run(self, progress: Callable[[float], None] | None = None,

@@ -24,9 +24,16 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from ..slaves.base import SlaveError
+from ..slaves.mapped import MappedSlave
 from .tick import Tick
 
 STATIC_PASSES = 50  # fixed-point passes of the static start (a few suffice: see static_start)
+# Settling of vendor pantographs before t = 0 (`static_start`): how long, and how often the
+# catenary's statics are updated with their force. The EN 50318 pantograph's head-contact mode
+# (13.8 Hz, damping ratio 0.008) decays by e in 1.4 s: 30 s bring a 120 N jump below 1e-6 N.
+SETTLE_S = 30.0
+SETTLE_UPDATE_S = 0.25
+SETTLED_N = 1e-3  # the force change over the last update that counts as settled
 
 
 @dataclass(frozen=True)
@@ -63,6 +70,10 @@ class FmuSystem:
         self.n_supports = 0
         self.support_x_m = np.zeros(0)
         self._prediction = False
+        # vendor pantographs: their initial outputs need not be a static equilibrium (many
+        # report 0 N until the first step), so they are settled before t = 0 (static_start)
+        self.settled = [k for k, p in enumerate(self.pans) if isinstance(p, MappedSlave)]
+        self.start_record: dict = {}
 
     # -- before the run -------------------------------------------------------------------------
     def read_prediction(self, flag: bool) -> None:
@@ -93,6 +104,16 @@ class FmuSystem:
             raise SlaveError("output.record:\n  - " + "\n  - ".join(problems), "master")
         return out
 
+    def check_speed_events(self, has_speed_events: bool) -> None:
+        """A pantograph that takes the train speed as a parameter cannot follow speed events."""
+        fixed = [f"{p.name} ({p.mapping['speed']})" for p in self.pans
+                 if "speed" in getattr(p, "parameter_roles", ())]
+        if has_speed_events and fixed:
+            raise SlaveError(f"speed events: {', '.join(fixed)} takes the train speed as a "
+                             "parameter, set once before the run; it cannot follow the "
+                             "scenario's speed changes (map a speed input, or run without "
+                             "speed events)", "master")
+
     def check_uplift_inputs(self, pantographs: Sequence[int]) -> None:
         """Uplift events need the pantograph's `uplift_change` input: all problems at once."""
         missing = [self.pans[k].name for k in sorted(pantographs)
@@ -107,8 +128,8 @@ class FmuSystem:
         """Static start, in initialisation mode: the catenary's statics under the pantographs'
         forces and the pantographs in equilibrium on that wire, iterated to a fixed point (the
         FMUs recompute their initial outputs when their inputs change; the catenary's
-        compliance times the pantograph's static stiffness is ~0.03, so a few passes)."""
-        P = self.n_pantographs
+        compliance times the pantograph's static stiffness is ~0.03, so a few passes); vendor
+        pantographs then settle before t = 0 (`_settle`). How it was found: `info()`."""
         cat_params = dict(self.catenary_parameters)
         cat_params.setdefault("time_step", time_step_s)
         self.cat.set_parameters(cat_params)
@@ -120,7 +141,26 @@ class FmuSystem:
             if height is not None and "working_height" in p.variables:
                 params.setdefault("working_height", height)
             p.set_parameters(params)
-            p.enter_initialization(0.0)
+            p.enter_initialization(-SETTLE_S if k in self.settled else 0.0)
+        f = self._initial_fixed_point(x, speed)
+        if self.settled:
+            f = self._settle(x, speed, time_step_s, f)
+        else:
+            self.start_record = {"method": "fixed point of the FMUs' initial outputs in "
+                                           "initialisation mode"}
+        self.cat.exit_initialization()
+        for k, p in enumerate(self.pans):
+            if k not in self.settled:
+                p.exit_initialization()
+        self._outputs_after_start(x, speed, f)
+        self.heads = np.array([p.get_real(["head_height"])[0] for p in self.pans])
+        a = self.catenary_answer()
+        return Tick(np.asarray(x, float), f, a.wire_height, a.wire_velocity, self.heads.copy(),
+                    a.support_uplift)
+
+    def _initial_fixed_point(self, x, speed) -> np.ndarray:
+        """The catenary's statics and the pantographs' initial outputs, iterated."""
+        P = self.n_pantographs
         f = np.zeros(P)
         for _ in range(STATIC_PASSES):
             self.cat.set_real(*self._catenary_inputs(x, speed, f, np.zeros(P)))
@@ -140,14 +180,43 @@ class FmuSystem:
             f = f_new
             if converged:
                 break
-        self.cat.exit_initialization()
-        for p in self.pans:
-            p.exit_initialization()
-        self._outputs_after_start(x, speed, f)
-        self.heads = np.array([p.get_real(["head_height"])[0] for p in self.pans])
-        a = self.catenary_answer()
-        return Tick(np.asarray(x, float), f, a.wire_height, a.wire_velocity, self.heads.copy(),
-                    a.support_uplift)
+        return f
+
+    def _settle(self, x, speed, dt, f) -> np.ndarray:
+        """Vendor pantographs settle before t = 0: from t = -SETTLE_S they step (the run's step)
+        on the wire held at its static height, which is updated every SETTLE_UPDATE_S with
+        their force while the catenary stays in initialisation mode (its statics). Works for
+        FMI 2.0 and 3.0 FMUs with or without state get/set: their clock simply starts earlier.
+        """
+        P = self.n_pantographs
+        for k in self.settled:
+            self.pans[k].exit_initialization()
+        n_steps = int(round(SETTLE_S / dt))
+        per_update = max(1, int(round(SETTLE_UPDATE_S / dt)))
+        f0, change = f.copy(), math.inf
+        w = self.cat.get_real([f"{s}.wire_height" for s in self.slots])
+        for i in range(0, n_steps, per_update):
+            f_before = f.copy()
+            for k in self.settled:
+                p = self.pans[k]
+                for j in range(i, min(i + per_update, n_steps)):
+                    p.set_real(["wire_height", "wire_velocity", "speed", "wire_height_rate"],
+                               [w[k], 0.0, speed, 0.0])
+                    p.do_step(-SETTLE_S + j * dt, dt)
+                f[k] = p.get_real(["contact_force"])[0]
+                if not math.isfinite(f[k]):
+                    raise SlaveError("the pantograph's force is not finite while it settles "
+                                     "before the run (see its log)", p.name, p.last_log_lines())
+            self.cat.set_real(*self._catenary_inputs(x, speed, f, np.zeros(P)))
+            w = self.cat.get_real([f"{s}.wire_height" for s in self.slots])
+            change = float(np.max(np.abs(f - f_before)))
+        self.start_record = {
+            "method": f"vendor pantographs {[k + 1 for k in self.settled]} settled from "
+                      f"t = -{SETTLE_S:g} s to 0 on the wire held at its static height, "
+                      f"updated every {per_update * dt:g} s (the catenary in its statics)",
+            "initial_force_N": f0.tolist(), "settled_force_N": f.tolist(),
+            "last_change_N": change, "settled": change < SETTLED_N}
+        return f
 
     def _catenary_inputs(self, x, speed, f, rate):
         """The catenary's input names and values (in the run only the names are used: `fast`
@@ -176,10 +245,12 @@ class FmuSystem:
         self._get_cat = self.cat.fast(names)[1]
 
     def info(self) -> dict:
-        """What the system tells about the line (for the run record and v/c)."""
+        """What the system tells about the line (for the run record and v/c) and how the
+        static start was found."""
+        out: dict[str, Any] = {"static_start": dict(self.start_record)}
         if "contact_wire_wave_speed" in self.cat.variables:
-            return {"wave_speed_m_s": self.cat.get_real(["contact_wire_wave_speed"])[0]}
-        return {}
+            out["wave_speed_m_s"] = self.cat.get_real(["contact_wire_wave_speed"])[0]
+        return out
 
     # -- stepping -------------------------------------------------------------------------------
     def catenary_answer(self, values=None) -> CatenaryAnswer:

@@ -65,7 +65,11 @@ class CoreSystem:
         return np.array([p.head_height for p in self.pantographs], float)
 
     def info(self) -> dict:
-        return {"catenary": self.catenary.info}
+        return {"catenary": self.catenary.info,
+                "static_start": {"method": "fixed point of the cores' statics"}}
+
+    def check_speed_events(self, has_speed_events: bool) -> None:
+        pass  # the built-in pantograph core takes the speed at every step
 
     def observables(self, names):
         if names:

@@ -32,6 +32,7 @@ every problem) -> `MappedSlave(open_slave(path, name), check.mapping, check.conv
 from __future__ import annotations
 
 import logging
+import math
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
@@ -42,8 +43,10 @@ from .roles import check_role
 log = logging.getLogger(__name__)
 
 # set by the master only to pantographs that have them (or harmlessly ignored when absent)
-OPTIONAL_INPUTS = ("wire_height_rate", "wire_height_free", "wire_compliance", "working_height",
-                   "uplift_change")
+OPTIONAL_INPUTS = ("wire_velocity", "speed", "wire_height_rate", "wire_height_free",
+                   "wire_compliance", "working_height", "uplift_change")
+# read by the master where the FMU has them, NaN where it has not
+OPTIONAL_OUTPUTS = ("head_height", "head_velocity")
 
 
 class MappingError(SlaveError):
@@ -61,7 +64,7 @@ def check_pantograph(path: str | Path, mapping: Mapping[str, str], label: str = 
     """roles.check_role of the FMU at path as a pantograph with mapping; raises
     MappingError (every problem, each prefixed with label and the file) when it cannot serve."""
     try:
-        check = check_role(read_interface(path), "pantograph", mapping)
+        check = check_role(read_interface(path), "pantograph", mapping, syntax="scenario")
     except FmuReadError as exc:
         raise MappingError([f"{label}: {exc}"], label) from None
     if not check.ok:
@@ -82,6 +85,10 @@ class MappedSlave:
         if missing:
             raise SlaveError(f"{slave.name}: no variable named {', '.join(missing)}", slave.name)
         self.variables = {role: slave.variables[name] for role, name in self.mapping.items()}
+        # roles served by an FMU parameter (the train speed, say): set in initialisation only
+        self.parameter_roles = {role for role, v in self.variables.items()
+                                if v.causality == "parameter"}
+        self._initializing = False
 
     # -- delegated ------------------------------------------------------------------------------
     @property
@@ -97,12 +104,22 @@ class MappedSlave:
             raise AttributeError(attr)
         return getattr(self.slave, attr)
 
+    def enter_initialization(self, start_time: float = 0.0) -> None:
+        self.slave.enter_initialization(start_time)
+        self._initializing = True
+
+    def exit_initialization(self) -> None:
+        self.slave.exit_initialization()
+        self._initializing = False
+
     # -- role variables -------------------------------------------------------------------------
     def _split(self, names: Sequence[str]) -> list[tuple[int, str, float, float]]:
         """(index, vendor name, scale, offset) of the names to pass on; optional inputs without
         a vendor variable are dropped, other unmapped names are an error."""
         kept, unknown = [], []
         for i, role in enumerate(names):
+            if role in self.parameter_roles and not self._initializing:
+                continue  # a parameter is set once, in initialisation
             if role in self.mapping:
                 kept.append((i, self.mapping[role], *self.conversions[role]))
             elif role not in OPTIONAL_INPUTS:
@@ -112,12 +129,14 @@ class MappedSlave:
                              f"{', '.join(unknown)}", self.name)
         return kept
 
-    def _outputs(self, names: Sequence[str]) -> list[tuple[str, float, float]]:
-        unknown = [n for n in names if n not in self.mapping]
+    def _outputs(self, names: Sequence[str]) -> list[tuple[str | None, float, float]]:
+        """(vendor name or None for a missing optional output, scale, offset) per name."""
+        unknown = [n for n in names if n not in self.mapping and n not in OPTIONAL_OUTPUTS]
         if unknown:
             raise SlaveError(f"{self.name}: the vendor FMU maps no variable to "
                              f"{', '.join(unknown)}", self.name)
-        return [(self.mapping[n], *self.conversions[n]) for n in names]
+        return [(self.mapping[n], *self.conversions[n]) if n in self.mapping
+                else (None, math.nan, 0.0) for n in names]
 
     def set_real(self, names: Sequence[str], values: Iterable[float]) -> None:
         values = list(values)
@@ -128,8 +147,9 @@ class MappedSlave:
 
     def get_real(self, names: Sequence[str]) -> list[float]:
         outs = self._outputs(names)
-        raw = self.slave.get_real([m for m, _, _ in outs])
-        return [sc * float(v) + off for v, (_, sc, off) in zip(raw, outs)]
+        raw = iter(self.slave.get_real([m for m, _, _ in outs if m is not None]))
+        return [sc * float(next(raw)) + off if m is not None else math.nan
+                for m, sc, off in outs]
 
     def fast(self, names: Sequence[str]):
         """(set, get) callables in role units. The setter drops optional inputs the vendor does
@@ -152,6 +172,8 @@ class MappedSlave:
             def get_values():
                 raise error
             return set_values, get_values
+        if any(m is None for m, _, _ in outs):  # a missing optional output: the slow path
+            return set_values, lambda: self.get_real(names)
         get_raw = self.slave.fast([m for m, _, _ in outs])[1]
         conv = [(sc, off) for _, sc, off in outs]
 

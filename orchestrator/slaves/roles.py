@@ -34,25 +34,42 @@ if TYPE_CHECKING:
 
 ROLE_NAMES = ("pantograph", "catenary")
 REAL_TYPES = ("Real", "Float64", "Float32")
+
+
 @dataclass(frozen=True)
 class RoleVariable:
     name: str
     causality: str  # input | output
     unit: str
     required: bool = True
+    parameter_ok: bool = False  # an FMU parameter may serve (set once, before the run)
+    without: str = ""  # what it costs when an optional role is missing
 
 
+# A pantograph needs no more than the wire height in and the contact force out; the rest is
+# used when the FMU has it (PRODUCT.md, "FMU interface contract").
 PANTOGRAPH = (
     RoleVariable("wire_height", "input", "m"),
-    RoleVariable("wire_velocity", "input", "m/s"),
-    RoleVariable("speed", "input", "m/s"),
     RoleVariable("contact_force", "output", "N"),
-    RoleVariable("head_height", "output", "m"),
-    RoleVariable("head_velocity", "output", "m/s", required=False),
-    RoleVariable("wire_height_rate", "input", "m/s", required=False),
-    RoleVariable("wire_height_free", "input", "m", required=False),
-    RoleVariable("wire_compliance", "input", "m/N", required=False),
-    RoleVariable("uplift_change", "input", "N", required=False),
+    RoleVariable("wire_velocity", "input", "m/s", required=False,
+                 without="the FMU does not see the wire's velocity (it has the height only)"),
+    RoleVariable("speed", "input", "m/s", required=False, parameter_ok=True,
+                 without="the train speed does not reach the FMU (aerodynamic uplift as its "
+                         "own parameters say); map a speed input or parameter to pass it"),
+    RoleVariable("head_height", "output", "m", required=False,
+                 without="the head height is not recorded (NaN in the time series)"),
+    RoleVariable("head_velocity", "output", "m/s", required=False, without="not recorded"),
+    RoleVariable("wire_height_rate", "input", "m/s", required=False,
+                 without="the wire is held over each step; with rollback but no rate the "
+                         "master uses the implicit scheme instead of trial steps against the "
+                         "catenary's prediction"),
+    RoleVariable("wire_height_free", "input", "m", required=False,
+                 without="the FMU cannot solve the contact against the catenary's prediction "
+                         "itself (no one-pass predicted-implicit step)"),
+    RoleVariable("wire_compliance", "input", "m/N", required=False,
+                 without="as wire_height_free"),
+    RoleVariable("uplift_change", "input", "N", required=False,
+                 without="scenario uplift events cannot reach it (such a scenario is refused)"),
 )
 CATENARY_SLOT = (("x", "input", "m"), ("force", "input", "N"),
                  ("wire_height", "output", "m"), ("wire_velocity", "output", "m/s"))
@@ -71,6 +88,7 @@ class RoleCheck:
     conversions: dict[str, tuple[float, float]]
     warnings: list[str] = field(default_factory=list)
     slots: int | None = None  # catenary: the pantograph slots found
+    costs: list[str] = field(default_factory=list)  # optional roles missing, and what follows
 
 
 # -- checking -----------------------------------------------------------------------------------
@@ -91,10 +109,19 @@ def _slots(interface: Interface, mapping: Mapping[str, str]) -> list[int]:
     return sorted(found) or [1]
 
 
+def map_hint(role_name: str, syntax: str = "cli") -> str:
+    """How to map a role variable, as the user writes it: `--map ROLE=NAME` (inspect) or the
+    scenario's `map = { ROLE = "NAME" }` (run)."""
+    if syntax == "scenario":
+        return f'map = {{ {role_name} = "NAME" }} in the scenario\'s [[pantograph]] table'
+    return f"--map {role_name}=NAME"
+
+
 def check_role(interface: Interface, role: str,
-               mapping: Mapping[str, str] | None = None) -> RoleCheck:
+               mapping: Mapping[str, str] | None = None, syntax: str = "cli") -> RoleCheck:
     """Whether `interface` can serve as `role`, with every problem; `mapping` overrides the
-    default FMU variable name (= the role variable's name) of some role variables."""
+    default FMU variable name (= the role variable's name) of some role variables; `syntax`
+    ("cli" or "scenario") is how the messages say to map a variable."""
     mapping = dict(mapping or {})
     problems: list[str] = []
     warnings: list[str] = []
@@ -116,8 +143,19 @@ def check_role(interface: Interface, role: str,
     known = {rv.name for rv in spec}
     for key in mapping:
         if key not in known:
-            problems.append(f"--map {key}={mapping[key]}: {key} is no variable of the {role} "
+            said = (f"map.{key} = {mapping[key]!r}" if syntax == "scenario"
+                    else f"--map {key}={mapping[key]}")
+            problems.append(f"{said}: {key} is no variable of the {role} "
                             f"role (role variables: {', '.join(sorted(known))})")
+    served: dict[str, list[str]] = {}
+    for rv in spec:
+        name = mapping.get(rv.name, rv.name)
+        if interface.variable(name) is not None:
+            served.setdefault(name, []).append(rv.name)
+    for name, roles in served.items():
+        if len(roles) > 1:
+            problems.append(f"{' and '.join(roles)} are mapped to one variable, {name!r}: each "
+                            "role needs a variable of its own")
     result_map: dict[str, str] = {}
     conversions: dict[str, tuple[float, float]] = {}
     for rv in spec:
@@ -130,11 +168,13 @@ def check_role(interface: Interface, role: str,
                 problems.append(f"{label}: the FMU has no variable named {name!r}")
             elif rv.required:
                 problems.append(f"{rv.name}: missing (a {real} {rv.causality} [{rv.unit}]; "
-                                f"map another variable with --map {rv.name}=NAME)")
+                                f"map another variable with {map_hint(rv.name, syntax)})")
             continue
         own: list[str] = []
-        if var.causality != rv.causality:
-            own.append(f"{label}: causality {var.causality}, expected {rv.causality}")
+        causalities = (rv.causality, "parameter") if rv.parameter_ok else (rv.causality,)
+        if var.causality not in causalities:
+            own.append(f"{label}: causality {var.causality}, expected "
+                       f"{' or '.join(causalities)}")
         if var.type not in REAL_TYPES:
             own.append(f"{label}: type {var.type}, expected {real}")
         conv, unit_problem, unit_warning = (_unit_conversion(interface, var, rv)
@@ -151,7 +191,31 @@ def check_role(interface: Interface, role: str,
         if conv is not None:
             conversions[rv.name] = conv
     slots = len(_slots(interface, mapping)) if role == "catenary" else None
-    return RoleCheck(not problems, problems, result_map, conversions, warnings, slots)
+    return RoleCheck(not problems, problems, result_map, conversions, warnings, slots,
+                     _costs(interface, role, spec, result_map))
+
+
+def _costs(interface: Interface, role: str, spec, mapped: Mapping[str, str]) -> list[str]:
+    """What the optional role variables the FMU lacks cost, and the master algorithm our
+    Catenary.fmu (which predicts its step and rolls back) would use with it."""
+    if role != "pantograph":
+        return []
+    notes = [f"no {rv.name}: {rv.without}" for rv in spec
+             if not rv.required and rv.name not in mapped and rv.without]
+    rollback = bool(interface.capabilities.get("canGetAndSetFMUstate"))
+    if {"wire_height_free", "wire_compliance"} <= set(mapped):
+        how = "predicted-implicit, the FMU solving the contact against the prediction"
+    elif rollback and "wire_height_rate" in mapped:
+        how = "predicted-implicit, by trial steps with rollback"
+    elif rollback:
+        how = ("implicit with rollback (about 4x the cost of predicted-implicit, as accurate "
+               "at 1 ms; docs/coupling.md)")
+    else:
+        how = ("extrapolation, since it cannot roll back (explicit: on the EN 50318 case at "
+               "1 ms its std is within 0.3 % of the converged one but its force series is off "
+               "by 4 N RMS, 18 N at worst, against the monolithic one; +8.7 % std at 5 ms: "
+               "docs/coupling.md)")
+    return notes + [f"master algorithm with Catenary.fmu: {how}"]
 
 
 def _unit_conversion(interface: Interface, var: Variable, rv: RoleVariable):
