@@ -10,7 +10,8 @@ a terminal's Ctrl-C is SIGINT to the whole group (`os.killpg`). Processes are fo
 
 What is required (the issue "runs that never lose data"):
 - an interrupted `run`, with any driver, keeps what it recorded (timeseries.csv up to the
-  interrupt), its run.json says "status": "interrupted", it exits with 130, no traceback;
+  interrupt), its run.json says "status": "interrupted", it exits with 130 (after SIGTERM
+  130 or 143), no traceback;
 - a sweep interrupted with Ctrl-C stores no run in flight as a result (or stores it as
   "interrupted" and redoes it), so that after resuming every point is done;
   `sweep --retry-failed` redoes the points stored as failed;
@@ -331,7 +332,8 @@ def test_an_interrupted_sweep_resumes_to_every_point_done(tmp_path, fmu_dir):
     """Ctrl-C while a run is in flight (fmu driver: today the interrupt inside the FMU is
     stored as a failed run, which a restart counts as done)."""
     env = environment(OCL_COSIM_FMU_DIR=str(fmu_dir))
-    sweep = write_sweep(tmp_path, "fmu", end_m=200.0, speeds=[250.0, 270.0, 290.0])
+    # two runs of ~2 s on one worker: the first finishes, the second is in flight
+    sweep = write_sweep(tmp_path, "fmu", end_m=200.0, speeds=[280.0, 300.0])
     out = tmp_path / "out"
     with Started("sweep", sweep, "--out", out, "--workers", "1", env=env) as first:
         first.wait_for(lambda: records(out), "first finished run")
@@ -339,12 +341,13 @@ def test_an_interrupted_sweep_resumes_to_every_point_done(tmp_path, fmu_dir):
         first.ctrl_c()
         code = first.finish()
     assert code != 0, "an interrupted sweep reported success"
+    assert_no_traceback(first.stderr)
     stored = {tuple(r["overrides"]): r["status"] for r in records(out).values()}
     assert set(stored.values()) <= {*DONE, "interrupted"}, stored
     again = cli("sweep", sweep, "--out", out, "--workers", "1", env=env)
     assert again.returncode == 0, again.stderr
     table = pd.read_csv(out / "results.csv")
-    assert len(table) == 3 and set(table["status"]) <= set(DONE), table[["status", "error"]]
+    assert len(table) == 2 and set(table["status"]) <= set(DONE), table.to_dict("records")
 
 
 def test_retry_failed_redoes_the_points_stored_as_failed(tmp_path):
