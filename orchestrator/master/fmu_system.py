@@ -32,7 +32,9 @@ STATIC_PASSES = 50  # fixed-point passes of the static start (a few suffice: see
 # catenary's statics are updated with their force. The EN 50318 pantograph's head-contact mode
 # (13.8 Hz, damping ratio 0.008) decays by e in 1.4 s: 30 s bring a 120 N jump below 1e-6 N.
 SETTLE_S = 30.0
-SETTLE_UPDATE_S = 0.25
+SETTLE_UPDATE_S = 0.25  # the catenary's statics re-solved (and re-linearised) this often
+SETTLE_LAG_S = 0.5  # the wire's lag behind its statics: slow against the 72 ms head mode
+SETTLE_PROBE_N = 10.0  # force step of the statics' compliance by finite differences
 SETTLED_N = 1e-3  # the force change over the last update that counts as settled
 
 
@@ -184,38 +186,59 @@ class FmuSystem:
 
     def _settle(self, x, speed, dt, f) -> np.ndarray:
         """Vendor pantographs settle before t = 0: from t = -SETTLE_S they step (the run's step)
-        on the wire held at its static height, which is updated every SETTLE_UPDATE_S with
-        their force while the catenary stays in initialisation mode (its statics). Works for
-        FMI 2.0 and 3.0 FMUs with or without state get/set: their clock simply starts earlier.
-        """
+        on a held wire whose height follows the catenary's statics under their force with a lag
+        of SETTLE_LAG_S (w' = (w_static(f) - w) / lag, w_static linearised with the statics'
+        compliance and re-linearised every SETTLE_UPDATE_S), while the catenary stays in
+        initialisation mode. The lag keeps the loop stable: handed over at once, the wire's
+        static compliance (~0.4 mm/N) times the contact stiffness (~50 N/mm) is ~20 and the
+        pantograph would bounce off. Works for FMI 2.0 and 3.0 FMUs with or without state
+        get/set: their clock simply starts earlier."""
         P = self.n_pantographs
+        others = [k for k in range(P) if k not in self.settled]
         for k in self.settled:
             self.pans[k].exit_initialization()
+
+        def statics(force):
+            self.cat.set_real(*self._catenary_inputs(x, speed, force, np.zeros(P)))
+            return np.array(self.cat.get_real([f"{s}.wire_height" for s in self.slots]))
+
+        f0, f_ref = f.copy(), f.copy()
+        w_ref = statics(f_ref)
+        G = np.empty((P, P))  # the statics' compliance at the pantographs, m/N
+        for k in range(P):
+            G[:, k] = (statics(f_ref + SETTLE_PROBE_N * np.eye(P)[k]) - w_ref) / SETTLE_PROBE_N
+        w = w_ref.copy()
         n_steps = int(round(SETTLE_S / dt))
         per_update = max(1, int(round(SETTLE_UPDATE_S / dt)))
-        f0, change = f.copy(), math.inf
-        w = self.cat.get_real([f"{s}.wire_height" for s in self.slots])
-        for i in range(0, n_steps, per_update):
-            f_before = f.copy()
+        relax = min(1.0, dt / SETTLE_LAG_S)
+        change, f_update = math.inf, f.copy()
+        for j in range(n_steps):
             for k in self.settled:
                 p = self.pans[k]
-                for j in range(i, min(i + per_update, n_steps)):
-                    p.set_real(["wire_height", "wire_velocity", "speed", "wire_height_rate"],
-                               [w[k], 0.0, speed, 0.0])
-                    p.do_step(-SETTLE_S + j * dt, dt)
+                p.set_real(["wire_height", "wire_velocity", "speed", "wire_height_rate"],
+                           [w[k], 0.0, speed, 0.0])
+                p.do_step(-SETTLE_S + j * dt, dt)
                 f[k] = p.get_real(["contact_force"])[0]
                 if not math.isfinite(f[k]):
                     raise SlaveError("the pantograph's force is not finite while it settles "
                                      "before the run (see its log)", p.name, p.last_log_lines())
-            self.cat.set_real(*self._catenary_inputs(x, speed, f, np.zeros(P)))
-            w = self.cat.get_real([f"{s}.wire_height" for s in self.slots])
-            change = float(np.max(np.abs(f - f_before)))
+            w += relax * (w_ref + G @ (f - f_ref) - w)
+            if (j + 1) % per_update == 0 or j == n_steps - 1:
+                f_ref, w_ref = f.copy(), statics(f)  # re-linearised (droppers may slacken)
+                for k in others:  # the pantographs that stay in initialisation follow
+                    self.pans[k].set_real(["wire_height", "wire_velocity", "speed",
+                                           "wire_height_rate"], [w_ref[k], 0.0, speed, 0.0])
+                    f[k] = self.pans[k].get_real(["contact_force"])[0]
+                change, f_update = float(np.max(np.abs(f - f_update))), f.copy()
+        statics(f)  # the catenary's start: its statics under the settled forces
         self.start_record = {
             "method": f"vendor pantographs {[k + 1 for k in self.settled]} settled from "
-                      f"t = -{SETTLE_S:g} s to 0 on the wire held at its static height, "
-                      f"updated every {per_update * dt:g} s (the catenary in its statics)",
+                      f"t = -{SETTLE_S:g} s to 0 on a wire following the catenary's statics "
+                      f"under their force with a {SETTLE_LAG_S:g} s lag (the catenary in "
+                      "initialisation mode)",
             "initial_force_N": f0.tolist(), "settled_force_N": f.tolist(),
-            "last_change_N": change, "settled": change < SETTLED_N}
+            "last_change_N": change, "settled": change < SETTLED_N,
+            "wire_lag_m": (w - w_ref).tolist()}
         return f
 
     def _catenary_inputs(self, x, speed, f, rate):
