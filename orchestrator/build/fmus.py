@@ -9,8 +9,10 @@ copies (under unique names: FMI_NOTES.md) while it builds.
 
 Each FMU's resources hold the slave script (`ocl_catenary_slave.py` / `ocl_pantograph_slave.py`),
 the model package copied as `ocl_catenary_core` / `ocl_pantograph_core` (without its slave and
-command-line modules; presets included) and `ocl_build.json`: the counts fixed at build time and
-a SHA-256 of every bundled source file, of this module and of pythonfmu's version.
+command-line modules; presets included), the slave kit (`slave_kit.py`, the FMI plumbing both
+slaves share) copied as `ocl_catenary_kit.py` / `ocl_pantograph_kit.py`, and `ocl_build.json`:
+the counts fixed at build time and a SHA-256 of every bundled source file (the kit's included),
+of this module and of pythonfmu's version.
 
 Call order: `build_fmus(out_dir, slots, supports)` -> {"Catenary": path, "Pantograph": path};
 `fmu_is_stale(path)` at any time (True when the FMU must be rebuilt). The command is
@@ -41,6 +43,8 @@ log = logging.getLogger(__name__)
 BUILD_RECORD = "ocl_build.json"
 RECORD_ARCNAME = f"resources/{BUILD_RECORD}"
 SOURCE_SUFFIXES = (".py", ".toml")
+KIT_SOURCE = Path(__file__).with_name("slave_kit.py")  # copied into every FMU, never imported
+KIT_RECORD_NAME = "orchestrator/build/slave_kit.py"  # its key in the build record's sources
 
 class FmuBuildError(RuntimeError):
     """An FMU could not be built; the message says which and why."""
@@ -53,16 +57,17 @@ class FmuSpec:
     model: str  # modelIdentifier and file stem
     package: str  # the model package in this project (located, never imported)
     bundle: str  # the unique name of its copy inside the FMU
+    kit: str  # the unique name of the slave kit's copy inside the FMU
     slave: str  # the slave script, a file of the package
     exclude: tuple[str, ...] = ()  # modules of the package left out of the copy
     counts: bool = False  # slot and support counts are fixed at build time
 
 
 SPECS = {
-    "Catenary": FmuSpec("Catenary", "catenary_fmu", "ocl_catenary_core", "ocl_catenary_slave.py",
-                        exclude=("statics_cli.py",), counts=True),
+    "Catenary": FmuSpec("Catenary", "catenary_fmu", "ocl_catenary_core", "ocl_catenary_kit",
+                        "ocl_catenary_slave.py", exclude=("statics_cli.py",), counts=True),
     "Pantograph": FmuSpec("Pantograph", "pantograph_fmu", "ocl_pantograph_core",
-                          "ocl_pantograph_slave.py"),
+                          "ocl_pantograph_kit", "ocl_pantograph_slave.py"),
 }
 
 
@@ -145,7 +150,8 @@ def _record(spec: FmuSpec, slots: int | None, supports: int | None) -> dict:
     if not slave.is_file():
         raise FmuBuildError(f"{slave}: the slave script is missing")
     sources[f"{spec.package}/{spec.slave}"] = _sha256(slave.read_bytes())
-    record = {"model": spec.model, "bundle": spec.bundle, "sources": sources,
+    sources[KIT_RECORD_NAME] = _sha256(_kit_source())
+    record = {"model": spec.model, "bundle": spec.bundle, "kit": spec.kit, "sources": sources,
               "builder": _sha256(Path(__file__).read_bytes() + Path(units.__file__).read_bytes()),
               "pythonfmu": _pythonfmu_version()}
     if spec.counts:
@@ -153,6 +159,13 @@ def _record(spec: FmuSpec, slots: int | None, supports: int | None) -> dict:
     record["digest"] = _sha256(json.dumps(record, sort_keys=True).encode())
     record["ocl_cosim"] = __version__
     return record
+
+
+def _kit_source() -> bytes:
+    try:
+        return KIT_SOURCE.read_bytes()
+    except OSError as exc:
+        raise FmuBuildError(f"{KIT_SOURCE}: the slave kit cannot be read ({exc})") from None
 
 
 def _sha256(data: bytes) -> str:
@@ -179,10 +192,11 @@ def _build(spec: FmuSpec, out: Path, slots: int, supports: int) -> Path:
         stage = Path(tmp) / "stage"
         _stage(spec, stage, record)
         built = Path(tmp) / f"{spec.model}.fmu"
-        with isolated_imports((Path(spec.slave).stem, spec.bundle)):
+        with isolated_imports((Path(spec.slave).stem, spec.bundle, spec.kit)):
             try:
                 FmuBuilder.build_FMU(stage / spec.slave, dest=built,
-                                     project_files=[stage / spec.bundle, stage / BUILD_RECORD],
+                                     project_files=[stage / spec.bundle, stage / f"{spec.kit}.py",
+                                                    stage / BUILD_RECORD],
                                      needsExecutionTool=False, canGetAndSetFMUstate=True,
                                      canSerializeFMUstate=True)
             except Exception as exc:
@@ -200,7 +214,8 @@ def _build(spec: FmuSpec, out: Path, slots: int, supports: int) -> Path:
 
 
 def _stage(spec: FmuSpec, stage: Path, record: dict) -> None:
-    """The files pythonfmu puts under resources/: slave script, core copy, build record."""
+    """The files pythonfmu puts under resources/: slave script, core copy, kit copy (the file
+    as it is, under the FMU's kit name), build record."""
     bundle = stage / spec.bundle
     for rel, path in _bundled_files(spec).items():
         dest = bundle / rel
@@ -210,6 +225,7 @@ def _stage(spec: FmuSpec, stage: Path, record: dict) -> None:
         else:
             dest.write_bytes(path.read_bytes())
     (stage / spec.slave).write_bytes((source_dir(spec.package) / spec.slave).read_bytes())
+    (stage / f"{spec.kit}.py").write_bytes(_kit_source())
     (stage / BUILD_RECORD).write_text(json.dumps(record, indent=1, sort_keys=True))
 
 

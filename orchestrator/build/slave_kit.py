@@ -1,0 +1,289 @@
+"""The FMI plumbing our two pythonfmu slaves share: the slave kit, copied into each FMU.
+
+Nothing in the orchestrator imports this module, and the model packages never import the
+orchestrator: `build/fmus.py` copies this file verbatim into each FMU's resources under a name
+unique per FMU model (`ocl_catenary_kit.py`, `ocl_pantograph_kit.py`: two FMUs in one process
+must not share a module, FMI_NOTES.md), and the slave script imports that copy from the file
+beside it (the few lines at its top: this module cannot load itself), never a module of that
+name the host or another build imported. It needs pythonfmu and numpy only and knows nothing of
+the models.
+
+What is in it: `Real` and `Integer` with the unit, min and max pythonfmu does not write;
+`bundled_core`, the FMU's copy of its model package, guarded by build id; `ParameterError`;
+`fmi_entry`, which keeps every exception away from pythonfmu (`failure_value`); and `Slave`, the
+base class of a slave: the life-cycle modes, parameter / input / output declarations over plain
+values and numpy arrays, the initialisation calls, `do_step`'s guards, pythonfmu's own calls
+wrapped, the failure log, and the state (parameters, arrays and the model's own state, as npz
+bytes).
+
+A subclass (its class statement in the slave script, where pythonfmu looks for it) provides, in
+the order they are called: `__init__` (declarations only: it also runs at build time and on
+every reset), `_static_start()` (set-up and the static start when due; called by the outputs'
+getters in initialisation mode and at `exit_initialization_mode`), `_advance(current_time,
+step_size) -> bool` (one step, called by `do_step` once stepping is allowed; a step the model
+cannot take returns `self._step_failed(...)`), `_save_model_state() -> dict` and
+`_restore_model_state(state)` (the model's own state beyond parameters and arrays: rollback and
+serialisation).
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib
+import importlib.util
+import io
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
+from pythonfmu.enums import Fmi2Status
+from pythonfmu.variables import Integer as _Integer
+from pythonfmu.variables import Real as _Real
+
+BUILD_RECORD = "ocl_build.json"  # resources/ocl_build.json, written by build/fmus.py
+INSTANTIATED, INITIALIZING, STEPPING = "instantiated", "initializing", "stepping"
+
+
+# -- variables ----------------------------------------------------------------------------------
+class Real(_Real):
+    """pythonfmu's Real with the unit, min and max it does not write (build/fmus.py adds the
+    UnitDefinitions they refer to)."""
+
+    def __init__(self, name, unit=None, min=None, max=None, **kwargs):
+        super().__init__(name, **kwargs)
+        self._extra = {k: v for k, v in (("unit", unit), ("min", min), ("max", max))
+                       if v is not None}
+
+    def to_xml(self):
+        node = super().to_xml()
+        for key, value in self._extra.items():
+            node.find("Real").set(key, value if isinstance(value, str) else f"{value:.16g}")
+        return node
+
+
+class Integer(_Integer):
+    """pythonfmu's Integer with min and max."""
+
+    def __init__(self, name, min=None, max=None, **kwargs):
+        super().__init__(name, **kwargs)
+        self._extra = {k: str(v) for k, v in (("min", min), ("max", max)) if v is not None}
+
+    def to_xml(self):
+        node = super().to_xml()
+        for key, value in self._extra.items():
+            node.find("Integer").set(key, value)
+        return node
+
+
+# -- the bundled model core ---------------------------------------------------------------------
+def bundled_core(resources: str | None, name: str):
+    """This FMU's copy of its model package, bundled as `name` (`ocl_catenary_core`, ...), with
+    its `core` module imported.
+
+    Python caches modules by name for the whole process. A copy imported by an earlier instance
+    is reused unless its folder is gone (an importer deleted that extraction) or it belongs to
+    another build of this FMU: then it is dropped and imported afresh from this FMU's resources.
+    """
+    here = Path(resources) / name if resources else None
+    cached = sys.modules.get(name)
+    if cached is not None and here is not None:
+        there = Path(next(iter(cached.__path__)))
+        if not there.is_dir() or _build_id(there.parent) != _build_id(here.parent):
+            for module in [n for n in sys.modules if n == name or n.startswith(name + ".")]:
+                del sys.modules[module]
+            cached = None
+    if cached is None and here is not None and (here / "__init__.py").is_file():
+        spec = importlib.util.spec_from_file_location(
+            name, here / "__init__.py", submodule_search_locations=[str(here)])
+        package = importlib.util.module_from_spec(spec)
+        sys.modules[name] = package
+        spec.loader.exec_module(package)
+    importlib.import_module(name + ".core")  # the package then has `core`
+    return sys.modules[name]
+
+
+def _build_id(folder: Path) -> str | None:
+    try:
+        return json.loads((folder / BUILD_RECORD).read_text())["digest"]
+    except (OSError, ValueError, KeyError):
+        return None
+
+
+# -- failures -----------------------------------------------------------------------------------
+class ParameterError(ValueError):
+    """A parameter value the model cannot use; already logged, naming the FMI parameter."""
+
+
+def failure_value(method_name: str, args: tuple):
+    """What an FMI call returns after a failure it has logged: pythonfmu 0.7.0 turns an exception
+    into fmi2Fatal and then over-releases the slave's Python objects (a double free that crashed
+    hosts at exit), so no exception is ever let through. A failed call says so in the log (at
+    error level, naming the parameter); `do_step` then returns False (fmi2Discard), outputs read
+    NaN."""
+    if method_name == "do_step":
+        return False
+    if method_name.startswith("get_"):
+        n = len(args[0]) if args else 0
+        return {"get_real": [math.nan] * n, "get_integer": [0] * n, "get_boolean": [False] * n,
+                "get_string": [""] * n}.get(method_name)
+    return None
+
+
+def fmi_entry(method):
+    """An FMI call into the slave: an exception is logged (unless it was already, naming the
+    parameter), remembered, and answered with `failure_value`; every later `do_step` fails."""
+    @functools.wraps(method)
+    def call(self, *args):
+        try:
+            return method(self, *args)
+        except Exception as exc:
+            if not isinstance(exc, ParameterError):
+                self.log(f"{type(self).__name__}: {method.__name__} failed: "
+                         f"{type(exc).__name__}: {exc}", Fmi2Status.error)
+            self._failure = str(exc)
+            return failure_value(method.__name__, args)
+    return call
+
+
+# -- the slave ----------------------------------------------------------------------------------
+class Slave(Fmi2Slave):
+    """What both slaves share. Log messages start with the subclass's name (its model
+    identifier); `self._mode` is INSTANTIATED, INITIALIZING or STEPPING; `self._params` holds
+    parameter values by FMI name (what a parameter's setter stores; its getter reads
+    `_parameter_value(name)`); the numpy arrays named in STATE_ARRAYS hold the inputs and
+    outputs (updated in place) and are saved with the state."""
+
+    STATE_ARRAYS: tuple[str, ...] = ()
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._mode = INSTANTIATED
+        self._params: dict = {}
+
+    # -- declarations ---------------------------------------------------------------------------
+    def _parameter(self, kind, name, description, **extra):
+        """A parameter (variability fixed: set before or during initialisation)."""
+        def set_(value):
+            self._params[name] = value
+
+        self.register_variable(kind(name, causality=Fmi2Causality.parameter,
+                                    variability=Fmi2Variability.fixed, description=description,
+                                    getter=lambda: self._parameter_value(name), setter=set_,
+                                    **extra))
+
+    def _parameter_value(self, name):
+        return self._params[name]
+
+    def _input(self, name, array, index, unit, description):
+        """A continuous Real input: element `index` of `array`."""
+        def set_(value):
+            array[index] = value
+
+        self.register_variable(Real(name, causality=Fmi2Causality.input,
+                                    variability=Fmi2Variability.continuous, unit=unit,
+                                    description=description, getter=lambda: array[index],
+                                    setter=set_))
+
+    def _output(self, name, array, index, description, kind=Real,
+                variability=Fmi2Variability.continuous, refresh=None, **extra):
+        """An output: element `index` of `array`. Read in initialisation mode, it first brings
+        the static start up to date (`_static_start`); `refresh`, if given, runs before every
+        read (for values made only when asked for)."""
+        def get():
+            if self._mode == INITIALIZING:
+                self._static_start()
+            if refresh is not None:
+                refresh()
+            return array[index]
+
+        self.register_variable(kind(name, causality=Fmi2Causality.output,
+                                    variability=variability, description=description,
+                                    getter=get, **extra))
+
+    # -- failures -------------------------------------------------------------------------------
+    def _fail(self, message: str):
+        """Log a failure at error level, naming the parameter, and abandon the call."""
+        self.log(f"{type(self).__name__}: {message}", Fmi2Status.error)
+        raise ParameterError(message)
+
+    def _step_failed(self, current_time: float, step_size: float, exc: Exception) -> bool:
+        """A step the model could not take (e.g. non-finite inputs): Discard, and say why."""
+        self.log(f"{type(self).__name__}: step at t = {current_time:.6f} s (h = {step_size:g} s) "
+                 f"failed: {type(exc).__name__}: {exc}", Fmi2Status.error)
+        return False
+
+    # -- FMI calls ------------------------------------------------------------------------------
+    @fmi_entry
+    def enter_initialization_mode(self):
+        self._mode = INITIALIZING
+
+    @fmi_entry
+    def exit_initialization_mode(self):
+        self._static_start()
+        self._mode = STEPPING
+
+    @fmi_entry
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        name = type(self).__name__
+        if getattr(self, "_failure", None):
+            self.log(f"{name}: cannot step after the error: {self._failure}", Fmi2Status.error)
+            return False
+        if self._mode != STEPPING:
+            self.log(f"{name}: do_step before exit_initialization_mode", Fmi2Status.error)
+            return False
+        return self._advance(current_time, step_size)
+
+    # pythonfmu's own FMI calls, guarded like the ones above
+    setup_experiment = fmi_entry(Fmi2Slave.setup_experiment)
+    terminate = fmi_entry(Fmi2Slave.terminate)
+    get_real = fmi_entry(Fmi2Slave.get_real)
+    get_integer = fmi_entry(Fmi2Slave.get_integer)
+    get_boolean = fmi_entry(Fmi2Slave.get_boolean)
+    get_string = fmi_entry(Fmi2Slave.get_string)
+    set_real = fmi_entry(Fmi2Slave.set_real)
+    set_integer = fmi_entry(Fmi2Slave.set_integer)
+    set_boolean = fmi_entry(Fmi2Slave.set_boolean)
+    set_string = fmi_entry(Fmi2Slave.set_string)
+
+    # -- state (rollback and serialisation of the whole model, not only the variables) ----------
+    @fmi_entry
+    def _get_fmu_state(self) -> dict:
+        state = {f"param.{k}": v for k, v in self._params.items()}
+        state.update({f"var.{name}": getattr(self, name).copy() for name in self.STATE_ARRAYS})
+        state.update(self._save_model_state())
+        state["mode"] = self._mode
+        return state
+
+    @fmi_entry
+    def _set_fmu_state(self, state: dict):
+        if "invalid" in state or "mode" not in state:
+            self._fail(f"set_fmu_state: {state.get('invalid', 'not a state of this FMU')}")
+        self._params = {k[6:]: v for k, v in state.items() if k.startswith("param.")}
+        self._restore_arrays(state)
+        self._restore_model_state(state)
+        self._restore_arrays(state)  # the outputs as they were (the model may recompute them)
+        self._mode = state["mode"]
+
+    def _restore_arrays(self, state: dict):
+        for name in self.STATE_ARRAYS:
+            getattr(self, name)[...] = state[f"var.{name}"]
+
+    @staticmethod
+    def _fmu_state_to_bytes(state: dict) -> bytes:
+        buffer = io.BytesIO()
+        np.savez(buffer, **{k: np.asarray(v) for k, v in state.items()})
+        return buffer.getvalue()
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes) -> dict:
+        # never raises (pythonfmu mishandles exceptions, see failure_value):
+        # bytes that are not a state become a state that set_fmu_state reports
+        try:
+            with np.load(io.BytesIO(data), allow_pickle=False) as arrays:
+                return {k: (arrays[k].item() if arrays[k].ndim == 0 else arrays[k].copy())
+                        for k in arrays.files}
+        except Exception as exc:
+            return {"invalid": f"not a serialized state of this FMU ({type(exc).__name__}: {exc})"}
