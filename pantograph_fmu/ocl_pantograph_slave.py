@@ -1,10 +1,11 @@
 """`Pantograph`: the lumped pantograph model core as an FMI 2.0 co-simulation slave (pythonfmu).
 
 A thin adapter over `create_pantograph(config)` of the bundled core. Built by
-`orchestrator/fmu_build.py` (`ocl-cosim build-fmus`), which ships this script with a copy of the
-`pantograph_fmu` package named `ocl_pantograph_core` (unique module names: FMI_NOTES.md) and
-`ocl_build.json`. This module never imports a host's `pantograph_fmu`. Variables and units are in
-docs/fmus.md.
+`orchestrator/build/fmus.py` (`ocl-cosim build-fmus`), which ships this script with a copy of
+the `pantograph_fmu` package named `ocl_pantograph_core`, the slave kit (the FMI plumbing both
+FMUs share, `orchestrator/build/slave_kit.py`) named `ocl_pantograph_kit` (unique module names:
+FMI_NOTES.md) and `ocl_build.json`. This module never imports a host's `pantograph_fmu`.
+Variables and units are in docs/fmus.md.
 
 Parameters: `preset` names a built-in parameter set; every other parameter overrides the preset
 only if it was set (tracked by the variable setters, not by comparing with start values). Before
@@ -15,15 +16,14 @@ and on every reset) -> set parameters and initial inputs -> enter initialisation
 may be read: the static contact against the current `wire_height` and `speed` is solved on first
 use and again when they change -> exit initialisation mode (the same) -> repeatedly set inputs,
 `do_step`, get outputs. A bad parameter is reported in the log, naming it, and the call fails
-(pythonfmu reports any Python exception as fmi2Fatal).
+(pythonfmu reports any Python exception as fmi2Fatal). The FMI plumbing (life cycle, guarded
+calls, failure values, state bytes) is the kit's `kit.Slave`; this module declares the
+variables, sets the model up, steps it and says what its state is.
 """
 
 from __future__ import annotations
 
-import functools
-import importlib
 import importlib.util
-import io
 import json
 import math
 import re
@@ -31,16 +31,23 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
 from pythonfmu.default_experiment import DefaultExperiment
-from pythonfmu.enums import Fmi2Status
-from pythonfmu.variables import Integer, Real, String
+from pythonfmu.variables import String
 
 CORE = "ocl_pantograph_core"  # the bundled copy of pantograph_fmu
-BUILD_RECORD = "ocl_build.json"
+KIT = "ocl_pantograph_kit"  # the bundled copy of the slave kit
 DEFAULT_PRESET = "en50318-2002"
 
-_INSTANTIATED, _INITIALIZING, _STEPPING = "instantiated", "initializing", "stepping"
+
+# This FMU's copy of the slave kit: the file beside this script, imported under the FMU's own kit
+# name, never a module of that name imported before (the host's, another build's). pythonfmu
+# 0.7.0 runs this file again in this module's namespace for every instance it creates (to find
+# the slave class), when the first extraction may be gone: the module keeps the kit it has.
+if "kit" not in globals():
+    _spec = importlib.util.spec_from_file_location(KIT, Path(__file__).with_name(KIT + ".py"))
+    sys.modules[KIT] = kit = importlib.util.module_from_spec(_spec)
+    _spec.loader.exec_module(kit)
+Real, Integer = kit.Real, kit.Integer  # with the unit, min and max pythonfmu does not write
 
 # PantographParams field -> FMI parameter prefix (mass_1 is masses_kg[0], ...)
 _CHAIN = (("masses_kg", "mass"), ("stiffness_N_per_m", "stiffness"),
@@ -52,114 +59,17 @@ _KEY_NAMES = {"static_force_N": "static_force", "contact_stiffness_N_per_m": "co
               "max_substep_s": "max_substep"}
 
 
-class _Real(Real):
-    """pythonfmu's Real with the unit, min and max it does not write (fmu_build.py adds the
-    UnitDefinitions they refer to)."""
-
-    def __init__(self, name, unit=None, min=None, max=None, **kwargs):
-        super().__init__(name, **kwargs)
-        self._extra = {k: v for k, v in (("unit", unit), ("min", min), ("max", max))
-                       if v is not None}
-
-    def to_xml(self):
-        node = super().to_xml()
-        for key, value in self._extra.items():
-            node.find("Real").set(key, value if isinstance(value, str) else f"{value:.16g}")
-        return node
-
-
-class _Integer(Integer):
-    """pythonfmu's Integer with min and max."""
-
-    def __init__(self, name, min=None, max=None, **kwargs):
-        super().__init__(name, **kwargs)
-        self._extra = {k: str(v) for k, v in (("min", min), ("max", max)) if v is not None}
-
-    def to_xml(self):
-        node = super().to_xml()
-        for key, value in self._extra.items():
-            node.find("Integer").set(key, value)
-        return node
-
-
-def _bundled_core(resources: str | None):
-    """This FMU's copy of the core (`ocl_pantograph_core`).
-
-    Python caches modules by name for the whole process. A copy imported by an earlier instance
-    is reused unless its folder is gone (an importer deleted that extraction) or it belongs to
-    another build of this FMU: then it is dropped and imported afresh from this FMU's resources.
-    """
-    here = Path(resources) / CORE if resources else None
-    cached = sys.modules.get(CORE)
-    if cached is not None and here is not None:
-        there = Path(next(iter(cached.__path__)))
-        if not there.is_dir() or _build_id(there.parent) != _build_id(here.parent):
-            for name in [n for n in sys.modules if n == CORE or n.startswith(CORE + ".")]:
-                del sys.modules[name]
-            cached = None
-    if cached is None and here is not None and (here / "__init__.py").is_file():
-        spec = importlib.util.spec_from_file_location(
-            CORE, here / "__init__.py", submodule_search_locations=[str(here)])
-        package = importlib.util.module_from_spec(spec)
-        sys.modules[CORE] = package
-        spec.loader.exec_module(package)
-    importlib.import_module(CORE + ".core")  # the package then has `core` (create_pantograph)
-    return sys.modules[CORE]
-
-
-def _build_id(folder: Path) -> str | None:
-    try:
-        return json.loads((folder / BUILD_RECORD).read_text())["digest"]
-    except (OSError, ValueError, KeyError):
-        return None
-
-
-def _failure_value(method_name: str, args: tuple):
-    """What an FMI call returns after a failure it has logged: pythonfmu 0.7.0 turns an exception
-    into fmi2Fatal and then over-releases the slave's Python objects (a double free that crashed
-    hosts at exit), so no exception is ever let through. A failed call says so in the log (at
-    error level, naming the parameter); `do_step` then returns False (fmi2Discard), outputs read
-    NaN."""
-    if method_name == "do_step":
-        return False
-    if method_name.startswith("get_"):
-        n = len(args[0]) if args else 0
-        return {"get_real": [math.nan] * n, "get_integer": [0] * n, "get_boolean": [False] * n,
-                "get_string": [""] * n}.get(method_name)
-    return None
-
-
-def _fmi_entry(method):
-    """An FMI call into the slave: an exception is logged (unless it was already, naming the
-    parameter), remembered, and answered with `_failure_value`; every later `do_step` fails."""
-    @functools.wraps(method)
-    def call(self, *args):
-        try:
-            return method(self, *args)
-        except Exception as exc:
-            if not isinstance(exc, ParameterError):
-                self.log(f"Pantograph: {method.__name__} failed: {type(exc).__name__}: {exc}",
-                         Fmi2Status.error)
-            self._failure = str(exc)
-            return _failure_value(method.__name__, args)
-    return call
-
-
-class ParameterError(ValueError):
-    """A parameter value the pantograph cannot use; already logged, naming the FMI parameter."""
-
-
-class Pantograph(Fmi2Slave):
+class Pantograph(kit.Slave):
     author = "ocl-cosim"
     description = ("Lumped 2- or 3-mass pantograph with static and aerodynamic uplift in "
                    "penalty contact with the contact wire (seed Eq. 11)")
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=1.0, step_size=0.001)
+    STATE_ARRAYS = ("_inputs", "_outputs")  # saved with the state
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self._core = _bundled_core(self.resources)
-        self._mode = _INSTANTIATED
-        self._set: dict = {}  # the parameters the user set (they override the preset)
+        self._core = kit.bundled_core(self.resources, CORE)
+        self._params: dict = {}  # the parameters that were set (they override the preset)
         self._preset_cache: dict = {}
         self._model = None
         self._model_key = None
@@ -172,43 +82,35 @@ class Pantograph(Fmi2Slave):
         self._declare()
 
     # -- declarations ---------------------------------------------------------------------------
-    def _parameter(self, kind, name, description, **extra):
-        def set_(value):
-            self._set[name] = value
-
-        self.register_variable(kind(name, causality=Fmi2Causality.parameter,
-                                    variability=Fmi2Variability.fixed, description=description,
-                                    getter=lambda: self._value(name), setter=set_, **extra))
-
     def _declare(self):
         self._parameter(String, "preset", "Built-in parameter set (en50318-2002, dsa380, "
                         "benchmark-3mass); the other parameters override it only when set")
-        self._parameter(_Integer, "n_masses", "Number of masses, 2 or 3 (0: as the preset; "
+        self._parameter(Integer, "n_masses", "Number of masses, 2 or 3 (0: as the preset; "
                         "another number needs every mass_i, stiffness_i, damping_i set)",
                         min=0, max=3)
         for i in (1, 2, 3):
             below = "the roof" if i == 3 else f"mass {i + 1} (or the roof, if mass {i} is lowest)"
-            self._parameter(_Real, f"mass_{i}", f"Mass {i}, head first" + (
+            self._parameter(Real, f"mass_{i}", f"Mass {i}, head first" + (
                 " (three-mass pantographs only; 0 when not used)" if i == 3 else ""),
                 unit="kg", min=0.0)
-            self._parameter(_Real, f"stiffness_{i}", f"Spring from mass {i} to {below}",
+            self._parameter(Real, f"stiffness_{i}", f"Spring from mass {i} to {below}",
                             unit="N/m", min=0.0)
-            self._parameter(_Real, f"damping_{i}", f"Damper from mass {i} to {below}",
+            self._parameter(Real, f"damping_{i}", f"Damper from mass {i} to {below}",
                             unit="N.s/m", min=0.0)
-        self._parameter(_Real, "static_force", "Static uplift force F0 on the lowest mass (the "
+        self._parameter(Real, "static_force", "Static uplift force F0 on the lowest mass (the "
                         "static contact force at the working height)", unit="N", min=0.0)
-        self._parameter(_Real, "aero_c2", "Aerodynamic uplift F_aero = c2 v^2 + c1 v + c0, v "
+        self._parameter(Real, "aero_c2", "Aerodynamic uplift F_aero = c2 v^2 + c1 v + c0, v "
                         "in km/h: coefficient c2", unit="N/(km/h)^2")
-        self._parameter(_Real, "aero_c1", "Aerodynamic uplift: coefficient c1", unit="N/(km/h)")
-        self._parameter(_Real, "aero_c0", "Aerodynamic uplift: coefficient c0", unit="N")
-        self._parameter(_Integer, "aero_mass", "Mass the aerodynamic uplift acts on, 1-based "
+        self._parameter(Real, "aero_c1", "Aerodynamic uplift: coefficient c1", unit="N/(km/h)")
+        self._parameter(Real, "aero_c0", "Aerodynamic uplift: coefficient c0", unit="N")
+        self._parameter(Integer, "aero_mass", "Mass the aerodynamic uplift acts on, 1-based "
                         "(1: head; 0: none)", min=0, max=3)
-        self._parameter(_Real, "contact_stiffness", "Penalty contact stiffness k_s (seed Eq. "
+        self._parameter(Real, "contact_stiffness", "Penalty contact stiffness k_s (seed Eq. "
                         "11)", unit="N/m", min=0.0)
-        self._parameter(_Real, "working_height", "Wire height at which the static contact "
+        self._parameter(Real, "working_height", "Wire height at which the static contact "
                         "force is F0 + F_aero (0: the wire height at initialisation)", unit="m",
                         min=0.0)
-        self._parameter(_Real, "max_substep", "Longest integration sub-step", unit="s", min=0.0)
+        self._parameter(Real, "max_substep", "Longest integration sub-step", unit="s", min=0.0)
         for i, (name, unit, description) in enumerate((
                 ("wire_height", "m", "Contact-wire height at the head at the start of the step"),
                 ("wire_velocity", "m/s", "Vertical velocity of the contact wire at the head"),
@@ -223,46 +125,27 @@ class Pantograph(Fmi2Slave):
                 ("uplift_change", "N", "Change of the static uplift force from static_force, "
                  "from the next step on (a manipulator: a scenario event or a controller; the "
                  "static start is always at static_force)"))):
-            self._input(name, i, unit, description)
+            self._input(name, self._inputs, i, unit, description)
         for i, (name, unit, description) in enumerate((
                 ("contact_force", "N", "Contact force pushing the wire up (>= 0)"),
                 ("head_height", "m", "Height of the pantograph head"),
                 ("head_velocity", "m/s", "Vertical velocity of the head, upward positive"),
                 ("contact_force_rate", "N/s", "Mean rate of the contact force over the last "
                  "step (for masters that extrapolate inputs)"))):
-            self._output(name, i, unit, description)
-
-    def _input(self, name, index, unit, description):
-        def set_(value):
-            self._inputs[index] = value
-
-        self.register_variable(_Real(name, causality=Fmi2Causality.input,
-                                     variability=Fmi2Variability.continuous, unit=unit,
-                                     description=description, setter=set_,
-                                     getter=lambda: self._inputs[index]))
-
-    def _output(self, name, index, unit, description):
-        def get():
-            if self._mode == _INITIALIZING:
-                self._static_start()
-            return self._outputs[index]
-
-        self.register_variable(_Real(name, causality=Fmi2Causality.output,
-                                     variability=Fmi2Variability.continuous, unit=unit,
-                                     description=description, getter=get))
+            self._output(name, self._outputs, i, description, unit=unit)
 
     # -- parameter values -----------------------------------------------------------------------
-    def _value(self, name):
+    def _parameter_value(self, name):
         """A parameter's value: as set, else what the model uses (or will use: the preset's)."""
-        if name in self._set:
-            return self._set[name]
+        if name in self._params:
+            return self._params[name]
         if name == "preset":
             return DEFAULT_PRESET
         if name in ("n_masses", "working_height"):
             return 0
         if name == "max_substep":
             return self._core.DEFAULT_MAX_SUBSTEP_S
-        params = self._model.params if self._mode == _STEPPING else self._preset()
+        params = self._model.params if self._mode == kit.STEPPING else self._preset()
         if params is None:
             return math.nan
         prefix, _, index = name.rpartition("_")
@@ -278,7 +161,7 @@ class Pantograph(Fmi2Slave):
                 "contact_stiffness": params.contact_stiffness_N_per_m}[name]
 
     def _preset(self):
-        name = self._set.get("preset", DEFAULT_PRESET)
+        name = self._params.get("preset", DEFAULT_PRESET)
         if name not in self._preset_cache:
             try:
                 self._preset_cache[name] = self._core.load_preset(name)
@@ -288,7 +171,7 @@ class Pantograph(Fmi2Slave):
 
     def _config(self) -> dict:
         """create_pantograph's configuration: the preset and the parameters that were set."""
-        s, core = self._set, self._core
+        s, core = self._params, self._core
         preset = s.get("preset", DEFAULT_PRESET)
         base = core.load_preset(preset)
         n = s.get("n_masses", 0) or base.n_masses
@@ -341,7 +224,7 @@ class Pantograph(Fmi2Slave):
 
     # -- set-up ---------------------------------------------------------------------------------
     def _ensure_model(self):
-        set_key = repr(sorted(self._set.items()))  # cheap: rollbacks call this every trial
+        set_key = repr(sorted(self._params.items()))  # cheap: rollbacks call this every trial
         if self._model is not None and set_key == getattr(self, "_set_key", None):
             return self._model
         try:
@@ -361,7 +244,7 @@ class Pantograph(Fmi2Slave):
         key = (self._inputs[0], self._inputs[2], self._model_key)
         if key == self._start_key:
             return
-        working = self._set.get("working_height", 0.0)
+        working = self._params.get("working_height", 0.0)
         try:
             model.initialize(self._inputs[0], self._inputs[2],
                              working_height=working if working > 0.0 else None)
@@ -372,32 +255,12 @@ class Pantograph(Fmi2Slave):
         self._copy_outputs()
         self._outputs[3] = 0.0
 
-    def _fail(self, message: str):
-        self.log(f"Pantograph: {message}", Fmi2Status.error)
-        raise ParameterError(message)
-
     def _copy_outputs(self):
         m = self._model
         self._outputs[:3] = (m.contact_force, m.head_height, m.head_velocity)
 
-    # -- FMI calls ------------------------------------------------------------------------------
-    @_fmi_entry
-    def enter_initialization_mode(self):
-        self._mode = _INITIALIZING
-
-    @_fmi_entry
-    def exit_initialization_mode(self):
-        self._static_start()
-        self._mode = _STEPPING
-
-    @_fmi_entry
-    def do_step(self, current_time: float, step_size: float) -> bool:
-        if getattr(self, "_failure", None):
-            self.log(f"Pantograph: cannot step after the error: {self._failure}", Fmi2Status.error)
-            return False
-        if self._mode != _STEPPING:
-            self.log("Pantograph: do_step before exit_initialization_mode", Fmi2Status.error)
-            return False
+    # -- stepping -------------------------------------------------------------------------------
+    def _advance(self, current_time: float, step_size: float) -> bool:
         w, wv, speed, rate, w_free, compliance, change = self._inputs.tolist()
         before = self._outputs[0]
         try:
@@ -406,68 +269,24 @@ class Pantograph(Fmi2Slave):
                 self._model.step_against(step_size, w, wv, speed, w_free, compliance)
             else:
                 self._model.step(step_size, w, wv, speed, wire_height_end=w + rate * step_size)
-        except Exception as exc:  # e.g. non-finite inputs: Discard, and say why
-            self.log(f"Pantograph: step at t = {current_time:.6f} s (h = {step_size:g} s) "
-                     f"failed: {type(exc).__name__}: {exc}", Fmi2Status.error)
-            return False
+        except Exception as exc:  # e.g. non-finite inputs
+            return self._step_failed(current_time, step_size, exc)
         self._copy_outputs()
         self._outputs[3] = (self._outputs[0] - before) / step_size
         return True
 
-    # pythonfmu's own FMI calls, guarded like the ones above
-    setup_experiment = _fmi_entry(Fmi2Slave.setup_experiment)
-    terminate = _fmi_entry(Fmi2Slave.terminate)
-    get_real = _fmi_entry(Fmi2Slave.get_real)
-    get_integer = _fmi_entry(Fmi2Slave.get_integer)
-    get_boolean = _fmi_entry(Fmi2Slave.get_boolean)
-    get_string = _fmi_entry(Fmi2Slave.get_string)
-    set_real = _fmi_entry(Fmi2Slave.set_real)
-    set_integer = _fmi_entry(Fmi2Slave.set_integer)
-    set_boolean = _fmi_entry(Fmi2Slave.set_boolean)
-    set_string = _fmi_entry(Fmi2Slave.set_string)
-
     # -- state (rollback and serialisation of the whole model, not only the variables) ----------
-    @_fmi_entry
-    def _get_fmu_state(self) -> dict:
-        state = {f"param.{k}": v for k, v in self._set.items()}
-        state.update({"mode": self._mode, "var.inputs": self._inputs.copy(),
-                      "var.outputs": self._outputs.copy()})
-        if self._model is not None and self._start_key is not None:
-            st = self._model.get_state()
-            for name in _STATE_FIELDS:
-                state[f"core.{name}"] = getattr(st, name)
-        return state
+    def _save_model_state(self) -> dict:
+        if self._model is None or self._start_key is None:
+            return {}
+        st = self._model.get_state()
+        return {f"core.{name}": getattr(st, name) for name in _STATE_FIELDS}
 
-    @_fmi_entry
-    def _set_fmu_state(self, state: dict):
-        if "invalid" in state or "mode" not in state:
-            self._fail(f"set_fmu_state: {state.get('invalid', 'not a state of this FMU')}")
-        self._set = {k[6:]: v for k, v in state.items() if k.startswith("param.")}
-        self._inputs[:] = state["var.inputs"]
+    def _restore_model_state(self, state: dict):
         if "core.time" in state:
-            model = self._ensure_model()
-            model.set_state(self._core.PantographState(
+            self._ensure_model().set_state(self._core.PantographState(
                 **{name: state[f"core.{name}"] for name in _STATE_FIELDS}))
             self._start_key = (self._inputs[0], self._inputs[2], self._model_key)
-        self._outputs[:] = state["var.outputs"]
-        self._mode = state["mode"]
-
-    @staticmethod
-    def _fmu_state_to_bytes(state: dict) -> bytes:
-        buffer = io.BytesIO()
-        np.savez(buffer, **{k: np.asarray(v) for k, v in state.items()})
-        return buffer.getvalue()
-
-    @staticmethod
-    def _fmu_state_from_bytes(data: bytes) -> dict:
-        # never raises (pythonfmu mishandles exceptions, see _failure_value):
-        # bytes that are not a state become a state that set_fmu_state reports
-        try:
-            with np.load(io.BytesIO(data), allow_pickle=False) as arrays:
-                return {k: (arrays[k].item() if arrays[k].ndim == 0 else arrays[k].copy())
-                        for k in arrays.files}
-        except Exception as exc:
-            return {"invalid": f"not a serialized state of this FMU ({type(exc).__name__}: {exc})"}
 
 
 _STATE_FIELDS = ("time", "time_error", "reference_height", "roof_preload", "displacements",
