@@ -6,7 +6,11 @@ so `FmuRun` drives it exactly as it drives an FMU through fmpy. It reads the FMU
 description, extracts the archive, imports the slave script named in
 `resources/slavemodule.txt` (under a private module name, so an FMU of another build loaded in the
 same process cannot be mixed up with it) and instantiates the class named by the model
-identifier, with the extracted resources folder, as pythonfmu's C wrapper does.
+identifier, with the extracted resources folder, as pythonfmu's C wrapper does. The modules
+beside the script (our FMUs' slave kit copy, `ocl_catenary_kit.py`, ...) are staged with it: the
+private name is made from the script and from them, so a script that imports its kit from
+beside itself (as ours do) gets this FMU's copy, and two builds that differ only in the kit are
+two modules.
 
 What it is for: running any pythonfmu FMU (ours or a vendor's) in the master's process with a
 Python debugger or profiler reaching into the model, and without the ctypes and C-wrapper cost
@@ -47,8 +51,7 @@ class PythonFmuSlave(SlaveBase):
                              instance_name)
         module_name = marker.read_text(encoding="utf-8").strip()
         script = resources / f"{module_name}.py"
-        source = script.read_bytes()
-        private = f"_ocl_inprocess_{module_name}_{hashlib.sha256(source).hexdigest()[:16]}"
+        private = f"_ocl_inprocess_{module_name}_{_digest(script)}"
         module = sys.modules.get(private)
         try:
             if module is None:
@@ -157,3 +160,12 @@ class PythonFmuSlave(SlaveBase):
 
     def _cleanup(self) -> None:
         shutil.rmtree(self._dir, ignore_errors=True)
+
+
+def _digest(script: Path) -> str:
+    """What names the private module: the script and the modules beside it (the slave kit)."""
+    digest = hashlib.sha256(script.read_bytes())
+    for path in sorted(script.parent.glob("*.py")):
+        if path != script:
+            digest.update(path.name.encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()[:16]
