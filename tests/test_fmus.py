@@ -6,6 +6,7 @@ The FMUs are built once per session into a temporary folder (`fmus` fixture); ru
 
 from __future__ import annotations
 
+import hashlib
 import re
 import shutil
 import subprocess
@@ -140,6 +141,38 @@ def test_staleness(fmus, tmp_path, monkeypatch):
     preset.write_text(preset.read_text() + "\n# edited\n")
     assert fmu_build.fmu_is_stale(cat)
     assert not fmu_build.fmu_is_stale(fmus["Pantograph"])
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_the_slave_kit_is_in_each_fmu_under_its_own_name(fmus, model):
+    """One kit source, copied verbatim into every FMU under a name of that FMU's own (two FMUs in
+    one process must not share the module); the slave script keeps only its model's parts."""
+    spec = fmu_build.SPECS[model]
+    kit = fmu_build.KIT_SOURCE.read_bytes()
+    record = fmu_build.read_build_record(fmus[model])
+    assert record["kit"] == spec.kit == f"ocl_{model.lower()}_kit"
+    assert record["sources"][fmu_build.KIT_RECORD_NAME] == hashlib.sha256(kit).hexdigest()
+    with zipfile.ZipFile(fmus[model]) as zf:
+        assert zf.read(f"resources/{spec.kit}.py") == kit
+        assert not [n for n in zf.namelist() if "slave_kit" in n]
+        script = zf.read(f"resources/{spec.slave}").decode()
+    assert f'KIT = "{spec.kit}"' in script
+    for plumbing in ("def fmi_entry", "def _fmu_state_from_bytes", "def bundled_core",
+                     "class Real"):
+        assert plumbing not in script
+    assert len(script.splitlines()) < 400
+    assert len({s.kit for s in fmu_build.SPECS.values()}) == len(fmu_build.SPECS)
+
+
+def test_a_changed_slave_kit_makes_every_fmu_stale(fmus, tmp_path, monkeypatch):
+    copy = tmp_path / "slave_kit.py"
+    copy.write_bytes(fmu_build.KIT_SOURCE.read_bytes())
+    monkeypatch.setattr(fmu_build, "KIT_SOURCE", copy)
+    assert not any(fmu_build.fmu_is_stale(path) for path in fmus.values())  # same text
+    copy.write_text(copy.read_text() + "\n# edited\n")
+    assert all(fmu_build.fmu_is_stale(path) for path in fmus.values())
+    copy.unlink()  # an unreadable kit: stale (with a warning), not an exception
+    assert all(fmu_build.fmu_is_stale(path) for path in fmus.values())
 
 
 def test_build_rejects_bad_counts(tmp_path):
@@ -452,6 +485,63 @@ def test_catenary_never_runs_the_hosts_package(fmus, unzipped, monkeypatch):
         assert Path(core.__file__).is_relative_to(unzipped["Catenary"])
     finally:
         c.close()
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_the_slaves_never_run_a_kit_module_of_their_kit_name(fmus, unzipped, monkeypatch,
+                                                            model):
+    """A module of the kit's name already imported (a host's, another build's) is not used: the
+    slave script imports the copy beside itself."""
+    spec = fmu_build.SPECS[model]
+    poison = types.ModuleType(spec.kit)
+
+    def refuse(name):
+        raise AssertionError(f"{model}.fmu used a foreign {spec.kit}.{name}")
+
+    poison.__getattr__ = refuse
+    monkeypatch.setitem(sys.modules, spec.kit, poison)
+    script = Path(spec.slave).stem
+    monkeypatch.delitem(sys.modules, script, raising=False)  # imported afresh by this instance
+    inst = Instance(fmus[model], unzipped[model])
+    try:
+        inst.start(**START[model])
+        inst.fmu.doStep(0.0, H)
+        assert np.all(np.isfinite(inst.real(*OUTPUTS[model])))
+        kit = sys.modules[script].kit
+        assert kit is not poison and Path(kit.__file__).is_relative_to(unzipped[model])
+        assert Path(kit.__file__).name == f"{spec.kit}.py"
+    finally:
+        inst.close()
+
+
+def test_the_in_process_driver_runs_the_fmus_own_kit(fmus, tmp_path):
+    """PythonFmuSlave stages the kit with the script: an FMU whose kit differs (only in a
+    comment here) gets a module of its own, and each runs the kit copy inside its FMU."""
+    from orchestrator.slaves.in_process import PythonFmuSlave
+
+    kit_name = f"resources/{fmu_build.SPECS['Pantograph'].kit}.py"
+    other = tmp_path / "Pantograph.fmu"
+    with zipfile.ZipFile(fmus["Pantograph"]) as zin, zipfile.ZipFile(other, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            zout.writestr(item, data + b"\n# another build\n" if item.filename == kit_name
+                          else data)
+    slaves = [PythonFmuSlave(path, f"pantograph_{i}")
+              for i, path in enumerate((fmus["Pantograph"], other))]
+    try:
+        modules = [sys.modules[type(s._slave).__module__] for s in slaves]
+        assert modules[0] is not modules[1]
+        for slave, module in zip(slaves, modules):
+            assert Path(module.kit.__file__).is_relative_to(slave._dir)
+        assert b"# another build" in Path(modules[1].kit.__file__).read_bytes()
+        for slave in slaves:
+            slave.enter_initialization(0.0)
+            slave.exit_initialization()
+            slave.do_step(0.0, H)
+        assert slaves[0].get_real(["contact_force"]) == slaves[1].get_real(["contact_force"])
+    finally:
+        for slave in slaves:
+            slave.terminate()
 
 
 # -- another FMI tool ---------------------------------------------------------------------------
