@@ -6,8 +6,13 @@ initialisation mode), F_static + F_aero at the end of a 2 s run. Skipped without
 
 from __future__ import annotations
 
+import shutil
+from pathlib import Path
+
 import numpy as np
 import pytest
+from tolerances import (VENDOR_MIN_FIRST_SPAN_ABS_N, VENDOR_MIN_MEAN_ABS_N,
+                        VENDOR_MIN_STATIC_ABS_N, VENDOR_MIN_STD_REL)
 
 fmpy = pytest.importorskip("fmpy")
 
@@ -57,3 +62,79 @@ def test_alone_against_a_constant_wire_it_settles_to_static_plus_aero(vendor_min
     assert result["F_contact"][-1] == pytest.approx(expected, rel=1e-6)
     # the head stands above the wire by the contact's penetration F / k_contact (50 N/mm)
     assert result["z_head"][-1] == pytest.approx(wire_mm + expected / 50.0, rel=1e-9)
+
+
+# -- against our catenary, through the scenario's map alone ---------------------------------------
+EN50318_300 = Path(__file__).resolve().parents[1] / "scenarios" / "en50318-2002-300.toml"
+VENDOR_TABLE = ('fmu = "VendorMinPantograph.fmu"\n'
+                'map = { wire_height = "z_wire", contact_force = "F_contact", '
+                'head_height = "z_head", speed = "v_train" }\n'
+                'parameters = { F_static = 120.0 }\n')
+
+
+def _scenario(folder: Path, name: str, pantograph: str, end_m: float) -> Path:
+    text = EN50318_300.read_text(encoding="utf-8")
+    text = text.replace('name = "en50318-2002-300"', f'name = "{name}"')
+    text = text.replace("end_m = 570.0", f"end_m = {end_m}")
+    text = text.replace('[[pantograph]]\npreset = "en50318-2002"\noffset_m = 0.0',
+                        f"[[pantograph]]\n{pantograph}")
+    text = text[:text.index("[sources]")]
+    path = folder / f"{name}.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def _run(path: Path, out: Path, fmu_dir: Path):
+    import json
+
+    import pandas as pd
+
+    from orchestrator.cli import main
+
+    code = main(["run", str(path), "--out", str(out), "--fmu-dir", str(fmu_dir)])
+    assert code == 0
+    record = json.loads((out / "run.json").read_text())
+    metrics = json.loads((out / "metrics.json").read_text())["pantographs"][0]
+    return record, metrics, pd.read_csv(out / "timeseries.csv")
+
+
+def test_the_wire_height_only_fmu_runs_the_en50318_case_through_map_alone(vendor_min, tmp_path):
+    """Issue 11: an FMU with one input (the wire height, mm), the train speed as a parameter and
+    0 N reported during initialisation runs the EN 50318 300 km/h case from the scenario's map
+    alone; it starts in static equilibrium (settled before t = 0: no start-up transient) and its
+    statistics are those of our pantograph with the same parameters."""
+    from orchestrator.build.fmus import build_fmus
+
+    fmus = tmp_path / "fmus"
+    build_fmus(fmus)
+    shutil.copy(vendor_min, tmp_path / "VendorMinPantograph.fmu")
+    end = 400.0  # spans 5-6 (240-360 m) covered
+    vendor = _run(_scenario(tmp_path, "vendor", VENDOR_TABLE, end), tmp_path / "v", fmus)
+    ours = _run(_scenario(tmp_path, "ours", 'preset = "en50318-2002"', end), tmp_path / "o",
+                fmus)
+    (rv, mv, tv), (_, mo, to) = vendor, ours
+    start = rv["driver_info"]["static_start"]
+    assert start["settled"] and start["initial_force_N"] == [0.0]
+    assert tv.contact_force_1_N[0] == pytest.approx(to.contact_force_1_N[0],
+                                                    abs=VENDOR_MIN_STATIC_ABS_N)
+    supports = rv["support_x_m"]
+    first = [(t.x_1_m >= supports[0]) & (t.x_1_m < supports[1]) for t in (tv, to)]
+    assert tv.contact_force_1_N[first[0]].mean() == pytest.approx(
+        to.contact_force_1_N[first[1]].mean(), abs=VENDOR_MIN_FIRST_SPAN_ABS_N)
+    assert mv["std"] == pytest.approx(mo["std"], rel=VENDOR_MIN_STD_REL)
+    assert mv["mean"] == pytest.approx(mo["mean"], abs=VENDOR_MIN_MEAN_ABS_N)
+    # no rollback, no wire rate: extrapolation, and the reason says what the FMU lacks
+    assert rv["master"] == "extrapolation"
+    assert "takes neither the catenary's prediction" in rv["driver_info"]["master_reason"]
+
+
+def test_speed_as_a_parameter_cannot_follow_speed_events(vendor_min, tmp_path, capsys):
+    from orchestrator.cli import main
+
+    shutil.copy(vendor_min, tmp_path / "VendorMinPantograph.fmu")
+    path = _scenario(tmp_path, "vendor-ev", VENDOR_TABLE, 125.0)
+    path.write_text(path.read_text() + "\n[[event]]\ntime_s = 0.2\nspeed_km_h = 250.0\n")
+    code = main(["run", str(path), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and "Traceback" not in err
+    assert "takes the train speed as a parameter" in err and "v_train" in err
