@@ -2,7 +2,7 @@
 `fmi3_pantograph.xml` compiled with the system C compiler and zipped here. It is the two-mass
 model of test_vendor.py's VENDOR_SLAVE (mm, mm/s, km/h, N), with canGetAndSetFMUState.
 
-What is checked: fmpy validates it; `fmi_slave.open_slave` gives an `Fmu3Slave` with FmuSlave's
+What is checked: fmpy validates it; `slaves.opening.open_slave` gives an `Fmu3Slave` with FmuSlave's
 interface (types normalised to Real, units from the variable or its declared type, rollback,
 errors with the FMU's log lines); `ocl-cosim inspect` lists it and the pantograph role passes
 with the map; a short EN 50318 300 km/h scenario runs end to end through `ocl-cosim run` with the
@@ -189,7 +189,7 @@ def test_fmi3_vendor_pantograph_runs_through_the_scenario_map(fmu3):
     code, stdout, err = ocl("run", path, "--out", out, "--fmu-dir", fmu3["dir"])
     assert code == 0, err
     # rollback on both sides, no wire_height_rate: no trial steps against the prediction, the
-    # general implicit scheme (FmuRun._choose_algorithm)
+    # general implicit scheme (master/choice.py)
     assert "master implicit" in stdout
     record = json.loads((out / "run.json").read_text())
     assert record["status"] == "done" and record["master"] == "implicit"
@@ -213,7 +213,7 @@ def test_every_problem_of_a_bad_map_is_listed_before_the_run(fmu3, tmp_path):
     assert code == 2, err
     assert "Traceback" not in err
     assert "4 problems" in err  # F_contact: an output, in N, and contact_force's variable too
-    assert "wire_velocity and contact_force are mapped to one variable, 'F_contact'" in err
+    assert "contact_force and wire_velocity are mapped to one variable, 'F_contact'" in err
     assert "wire_height (mapped to z_nope): the FMU has no variable named 'z_nope'" in err
     assert "wire_velocity (mapped to F_contact): causality output, expected input" in err
     assert "wire_velocity (mapped to F_contact): unit" in err and "cannot be converted" in err

@@ -1,5 +1,5 @@
 """A vendor pantograph FMU (its own variable names, mm, mm/s, km/h) run through a scenario's
-`map`: `MappedSlave` converts at the FMU boundary, `FmuRun` checks the FMU against the pantograph
+`map`: `MappedSlave` converts at the FMU boundary, the run checks the FMU against the pantograph
 role first and lists every problem, the scenario accepts `fmu`/`map`/`parameters`.
 
 The vendor FMU is a pythonfmu slave written here: two lumped masses (head on a spring-damper over
@@ -236,7 +236,7 @@ def test_every_mapping_problem_is_listed_before_the_run(fmus, tmp_path):
     assert code == 2, err
     assert "Traceback" not in err
     assert "5 problems" in err  # F_contact: an output, in N, and contact_force's variable too
-    assert "wire_velocity and contact_force are mapped to one variable, 'F_contact'" in err
+    assert "contact_force and wire_velocity are mapped to one variable, 'F_contact'" in err
     assert "wire_height (mapped to z_nope): the FMU has no variable named 'z_nope'" in err
     assert "wire_velocity (mapped to F_contact): causality output, expected input" in err
     assert "speed (mapped to v_train): unit" in err and "cannot be converted" in err

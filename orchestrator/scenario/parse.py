@@ -18,7 +18,7 @@ what was expected (`ScenarioError`).
                   extrapolation)
     [evaluation]  spans = [5, 6] (1-based, inclusive); cutoff_hz = 20
     [[event]]     time_s; speed_km_h or uplift_change_N; pantograph (1-based, for the uplift;
-                  default every one); ramp_s (0: a step change). See orchestrator/events.py.
+                  default every one); ramp_s (0: a step change). See orchestrator/master/schedule.py.
     [output]      record = ["pantograph_1.head_velocity", "catenary.support_3.uplift", ...]:
                   further FMU variables ("instance.variable") recorded at every tick
     [sources]     "section.key" = "status: where the value comes from"

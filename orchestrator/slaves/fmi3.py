@@ -1,7 +1,7 @@
 """An FMI 3.0 co-simulation FMU as a slave of our masters, through fmpy's `FMU3Slave`.
 
 `Fmu3Slave(path, instance_name)` has exactly `fmi2.FmuSlave`'s interface (the slave protocol
-of our masters), so `FmuRun` and `MappedSlave` drive an FMI 3.0 vendor FMU as they drive an
+of our masters), so the master and `MappedSlave` drive an FMI 3.0 vendor FMU as they drive an
 FMI 2.0 one. `opening.open_slave(path, name)` picks the class from the model description's
 fmiVersion.
 
@@ -64,7 +64,7 @@ class Fmu3Slave(SlaveBase):
                              f"({type(exc).__name__}: {exc})", instance_name) from None
         if not str(md.fmiVersion).startswith("3"):
             raise SlaveError(f"{self.path} is an FMI {md.fmiVersion} FMU, not FMI 3.0 "
-                             "(use fmi_slave.open_slave)", instance_name)
+                             "(use slaves.opening.open_slave)", instance_name)
         if md.coSimulation is None:
             raise SlaveError(f"{self.path} is not a co-simulation FMU"
                              + (" (model exchange only)" if md.modelExchange is not None else ""),

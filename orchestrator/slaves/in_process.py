@@ -2,7 +2,7 @@
 
 `PythonFmuSlave(path, instance_name)` has `FmuSlave`'s interface (the slave protocol of our
 masters: variables by name, parameters, initialisation, set/get, do_step, states, logs, errors),
-so `FmuRun` drives it exactly as it drives an FMU through fmpy. It reads the FMU's model
+so the master drives it exactly as it drives an FMU through fmpy. It reads the FMU's model
 description, extracts the archive, imports the slave script named in
 `resources/slavemodule.txt` (under a private module name, so an FMU of another build loaded in the
 same process cannot be mixed up with it) and instantiates the class named by the model

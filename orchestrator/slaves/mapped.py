@@ -13,7 +13,7 @@ in p.variables`, `"working_height" in p.variables`) see what the vendor FMU actu
 inputs the master sets only when the pantograph can use them (`OPTIONAL_INPUTS`) are silently
 skipped when the vendor has no variable for them; any other role that is not mapped is an error.
 
-What this means for the coupling (`FmuRun._choose_algorithm`): a vendor FMU without
+What this means for the coupling (`master/choice.py`): a vendor FMU without
 `wire_height_free` / `wire_compliance` cannot solve the contact itself; with rollback and
 `wire_height_rate` it takes trial steps against the catenary's prediction (predicted-implicit);
 with rollback but no `wire_height_rate` trial steps from the step start would not see the trial

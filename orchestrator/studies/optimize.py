@@ -1,8 +1,9 @@
 """`ocl-cosim optimize SWEEP.toml [--out DIR] [--workers N]`: the pre-sag that minimises the
 contact-force standard deviation for every case of a sweep (seed Sec. 4).
 
-The sweep file's axes (say speed and tension class) make the cases; an `[optimize]` table gives
-the pre-sag grid and bounds::
+The sweep file's axes (say speed and tension class) make the cases; the pre-sag axis, if the
+file has one, is the coarse grid (a sweep file runs as it is), or an `[optimize]` table gives
+the grid and the tolerance::
 
     [optimize]
     grid_per_mille = [0.0, 0.25, 0.5, 0.75, 1.0]   # coarse grid, run first (in parallel)
@@ -19,8 +20,9 @@ from __future__ import annotations
 import json
 import logging
 import math
+import time
 import tomllib
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from .sweep import Sweep, SweepError, load_sweep, toml_value
@@ -59,9 +61,17 @@ def optimise_case(sweep: Sweep, runs: Path, case: tuple[str, ...], grid: list[fl
 
 
 def _read_settings(path: Path) -> tuple[list[float], float]:
+    """The coarse grid (optimize.grid_per_mille, else the sweep's own pre-sag axis, else
+    0..1 per mille by 0.25) and Brent's tolerance."""
     data = tomllib.loads(path.read_text(encoding="utf-8"))
     opt = data.get("optimize", {})
-    grid = opt.get("grid_per_mille", [0.0, 0.25, 0.5, 0.75, 1.0])
+    axis = data.get("axes", {}).get(PRESAG)
+    if axis is not None and "grid_per_mille" in opt:
+        raise SweepError(f"{path}: the pre-sag grid is given twice (axes.\"{PRESAG}\" and "
+                         "optimize.grid_per_mille): keep one")
+    grid = opt.get("grid_per_mille", axis if axis is not None else [0.0, 0.25, 0.5, 0.75, 1.0])
+    if isinstance(grid, list) and all(isinstance(g, (int, float)) for g in grid):
+        grid = sorted(grid)
     tol = opt.get("tolerance_per_mille", 0.02)
     if (not isinstance(grid, list) or len(grid) < 2
             or not all(isinstance(g, (int, float)) and not isinstance(g, bool) for g in grid)
@@ -78,9 +88,7 @@ def run_optimize(path: Path, out: Path, workers: int | None, say=log.info) -> li
     text = tomllib.loads(Path(path).read_text(encoding="utf-8"))
     stripped = {k: v for k, v in text.items() if k != "optimize"}
     grid, tol = _read_settings(Path(path))
-    if PRESAG in stripped.get("axes", {}):
-        raise SweepError(f"{path}: axes.\"{PRESAG}\": the pre-sag is what optimize varies; "
-                         "give its grid as optimize.grid_per_mille")
+    stripped.get("axes", {}).pop(PRESAG, None)  # the pre-sag axis is the coarse grid
     if stripped.get("sweep", {}).get("driver", "fmu") != "direct":
         raise SweepError(f"{path}: sweep.driver: optimize runs the models in-process; set "
                          "driver = \"direct\"")
@@ -102,9 +110,18 @@ def run_optimize(path: Path, out: Path, workers: int | None, say=log.info) -> li
                       tuple(a for a in sweep.axes if a[0] != PRESAG))
     cases = case_axes.points() if case_axes.axes else [()]
     say(f"optimize {sweep.name}: {len(cases)} cases, grid {grid} per mille")
+    results: list[dict | None] = [None] * len(cases)
+    t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        results = list(pool.map(optimise_case, [sweep] * len(cases), [runs] * len(cases),
-                                cases, [grid] * len(cases), [tol] * len(cases)))
+        futures = {pool.submit(optimise_case, sweep, runs, case, grid, tol): i
+                   for i, case in enumerate(cases)}
+        for n, fut in enumerate(as_completed(futures), 1):
+            r = results[futures[fut]] = fut.result()
+            elapsed = time.perf_counter() - t0
+            say(f"  [{n}/{len(cases)}, {elapsed:.0f} s, about "
+                f"{elapsed / n * (len(cases) - n):.0f} s to go] {' '.join(r['case']) or '(base)'}"
+                f": best pre-sag {r['best_presag_per_mille']:.3f} per mille, std "
+                f"{r['best_std_N']:.2f} N")
     import pandas as pd
     rows = []
     for r in results:
@@ -113,7 +130,5 @@ def run_optimize(path: Path, out: Path, workers: int | None, say=log.info) -> li
         row.update(best_presag_per_mille=r["best_presag_per_mille"], best_std_N=r["best_std_N"])
         row.update({f"std_at_{g:g}": s for g, s in zip(r["grid_per_mille"], r["grid_std_N"])})
         rows.append(row)
-        say(f"  {' '.join(r['case']) or '(base)'}: best pre-sag {r['best_presag_per_mille']:.3f} "
-            f"per mille, std {r['best_std_N']:.2f} N")
     pd.DataFrame(rows).to_csv(out / "optimum.csv", index=False)
     return results
