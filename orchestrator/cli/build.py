@@ -24,6 +24,13 @@ def register(subparsers) -> None:
 
 
 def _main(args) -> int:
+    bad = [f"--{name} {value}: expected a whole number of at least {low}"
+           for name, value, low in (("slots", args.slots, 1), ("supports", args.supports, 1))
+           if value < low]
+    if bad:
+        for b in bad:
+            print(f"error: build-fmus {b}", file=sys.stderr)
+        return 2  # a usage error, as everywhere else
     try:
         paths = build_fmus(args.out, slots=args.slots, supports=args.supports)
     except FmuBuildError as exc:

@@ -85,13 +85,9 @@ def fmu_system(scenario: Scenario, fmus: Mapping[str, Path], in_process: bool = 
             opened.append(slave)
             slaves.append(slave if checks[k] is None else MappedSlave(
                 slave, checks[k].mapping, checks[k].conversions))
-    except SlaveError as exc:
+    except SlaveError as exc:  # names the FMU that failed (the slaves raise nothing else)
         _close(opened)
         raise InputError(str(exc)) from None
-    except Exception as exc:  # fmpy raises anything from a file that is not a usable FMU
-        _close(opened)
-        raise InputError(f"cannot load the FMUs ({', '.join(map(str, fmus.values()))}): {exc}"
-                         ) from None
     return FmuSystem(cat, slaves, cat_params, [p.parameters for p in pans]), record
 
 

@@ -217,7 +217,10 @@ def parse_scenario(data: Mapping[str, Any], origin: str = "<memory>",
                 f = Path(pan["fmu"])
                 if base_dir is not None and not f.is_absolute():
                     f = base_dir / f
-                if not f.is_file():
+                if f.is_dir():
+                    p.append(f"{where}.fmu: {pan['fmu']!r} is a folder (resolved to {f}); "
+                             "expected an .fmu file (the zip archive as the vendor ships it)")
+                elif not f.is_file():
                     p.append(f"{where}.fmu: {pan['fmu']!r} does not exist (resolved to {f})")
                 pan["fmu"] = str(f)
         pantographs.append({"offset_m": offset, **pan})

@@ -98,7 +98,11 @@ class SlaveBase:
 
         self.path = Path(path)
         self.name = instance_name
-        self.model_description = md = read_model_description(str(self.path))
+        try:
+            self.model_description = md = read_model_description(str(self.path))
+        except Exception as exc:  # fmpy raises anything from a file that is not a usable FMU
+            raise SlaveError(f"{instance_name}: {self.path}: the model description cannot be "
+                             f"read ({type(exc).__name__}: {exc})", instance_name) from None
         if md.coSimulation is None:
             raise SlaveError(f"{self.path} is not a co-simulation FMU"
                              + (" (model exchange only)" if md.modelExchange is not None else ""),

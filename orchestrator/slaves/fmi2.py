@@ -31,14 +31,23 @@ class FmuSlave(SlaveBase):
 
         md = self._open_description(path, instance_name)
         self._dir = tempfile.mkdtemp(prefix=f"ocl-{instance_name}-")
-        self._unzipped = extract(str(self.path), unzipdir=self._dir)
         self._log: deque[str] = deque(maxlen=20)
-        self._fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._unzipped,
-                              modelIdentifier=md.coSimulation.modelIdentifier,
-                              instanceName=instance_name)
+        try:  # an FMU that fails to load leaves no extraction folder behind
+            self._unzipped = extract(str(self.path), unzipdir=self._dir)
+            self._fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._unzipped,
+                                  modelIdentifier=md.coSimulation.modelIdentifier,
+                                  instanceName=instance_name)
+        except Exception as exc:  # unsafe paths, no binary for this platform, ...
+            shutil.rmtree(self._dir, ignore_errors=True)
+            raise SlaveError(f"{instance_name}: {self.path} cannot be loaded "
+                             f"({type(exc).__name__}: {exc})", instance_name) from None
         self._callbacks = self._make_callbacks()
-        self._call("instantiate", lambda: self._fmu.instantiate(callbacks=self._callbacks,
-                                                                loggingOn=True))
+        try:
+            self._call("instantiate", lambda: self._fmu.instantiate(
+                callbacks=self._callbacks, loggingOn=True))
+        except SlaveError:
+            shutil.rmtree(self._dir, ignore_errors=True)
+            raise
         self._vr_cache: dict[tuple, list[int]] = {}
 
     # -- logging --------------------------------------------------------------------------------

@@ -86,11 +86,15 @@ class Fmu3Slave(SlaveBase):
                                   instanceName=instance_name)
         except Exception as exc:  # no binary for this platform, missing FMI functions, ...
             shutil.rmtree(self._dir, ignore_errors=True)
-            raise SlaveError(f"{instance_name}: {self.path.name} cannot be loaded "
+            raise SlaveError(f"{instance_name}: {self.path} cannot be loaded "
                              f"({type(exc).__name__}: {exc})", instance_name) from None
         self._logger_ref = self._make_logger()
-        self._call("instantiate", lambda: self._fmu.instantiate(loggingOn=True,
-                                                                logMessage=self._logger_ref))
+        try:
+            self._call("instantiate", lambda: self._fmu.instantiate(
+                loggingOn=True, logMessage=self._logger_ref))
+        except SlaveError:
+            shutil.rmtree(self._dir, ignore_errors=True)
+            raise
         self._vr_cache: dict[tuple, list[int]] = {}
 
     # -- logging --------------------------------------------------------------------------------

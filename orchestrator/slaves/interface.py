@@ -64,6 +64,23 @@ class Interface:
         return None
 
 
+def declared_version(path: Path) -> str:
+    """The fmiVersion attribute of an FMU's (zip or folder) model description ("" if none);
+    FmuReadError for one that cannot be parsed."""
+    from xml.etree import ElementTree as ET
+
+    try:
+        if path.is_dir():
+            root = ET.parse(path / "modelDescription.xml").getroot()
+        else:
+            with zipfile.ZipFile(path) as zf:
+                root = ET.fromstring(zf.read("modelDescription.xml"))
+    except (OSError, KeyError, zipfile.BadZipFile, ET.ParseError) as exc:
+        raise FmuReadError(f"{path}: the model description cannot be read "
+                           f"({type(exc).__name__}: {exc})") from None
+    return (root.get("fmiVersion") or "").strip()
+
+
 # ------------------------------------------------------------------------------------
 def read_interface(path: str | Path) -> Interface:
     """The interface of the FMU at `path` from its model description (not instantiated)."""
@@ -83,6 +100,11 @@ def read_interface(path: str | Path) -> Interface:
                                        "not an FMU")
         except (OSError, zipfile.BadZipFile) as exc:
             raise FmuReadError(f"{p}: cannot read the archive: {exc}") from None
+    version = declared_version(p)
+    if not (version.startswith("2.") or version.startswith("3.") or version in ("2", "3")):
+        raise FmuReadError(f"{p}: its model description says fmiVersion=\"{version}\"; only "
+                           "FMI 2.0 and 3.0 co-simulation FMUs are read (an FMI 1.0 FMU, or an "
+                           "exporter that wrote the wrong version: ask the vendor for FMI 2.0)")
     try:
         from fmpy import read_model_description
     except ImportError:

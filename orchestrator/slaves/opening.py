@@ -33,5 +33,6 @@ def open_slave(path: str | Path, instance_name: str):
         return FmuSlave(path, instance_name)
     if version.startswith("3"):
         return Fmu3Slave(path, instance_name)
-    raise SlaveError(f"{path}: FMI version {version or '(none)'!r} is not supported "
-                     "(expected FMI 2.0 or 3.0)", instance_name)
+    raise SlaveError(f"{path}: its model description says fmiVersion={version or '(none)'!r};"
+                     " only FMI 2.0 and 3.0 co-simulation FMUs run (an FMI 1.0 FMU, or an "
+                     "exporter that wrote the wrong version)", instance_name)
