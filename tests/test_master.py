@@ -336,3 +336,18 @@ def test_the_observer_records_further_variables_at_every_tick():
                                                            "catenary.n_supports"))
     text = str(err.value)
     assert "no variable 'nope'" in text and "no instance 'roof'" in text
+
+
+def test_a_non_finite_output_names_the_fmu_and_the_variable():
+    from orchestrator.master.execution import CouplingError
+
+    class NanPantograph(MockPantograph):
+        def step(self, dt):
+            super().step(dt)
+            if len([c for c in self.calls if c[0] == "step"]) >= 3:
+                self.values["contact_force"] = float("nan")
+
+    with pytest.raises(CouplingError) as err:
+        run_with(MockCatenary(), NanPantograph(), "jacobi")
+    assert "pantograph_1.contact_force = nan" in str(err.value)
+    assert err.value.partial.time_s.size == 3  # what was recorded before is kept

@@ -95,3 +95,17 @@ def test_build_fmus_usage_errors_exit_2(tmp_path):
     code, err = ocl("build-fmus", "--slots", "0", "--out", tmp_path)
     expect_refusal(code, err, "--slots 0", "at least 1")
     assert not list(tmp_path.iterdir())  # nothing built
+
+
+def test_a_failing_set_real_names_the_variable_and_the_value(vendor):
+    from orchestrator.slaves.base import SlaveError
+    from orchestrator.slaves.opening import open_slave
+
+    slave = open_slave(vendor, "pantograph_1")
+    try:
+        slave.set_parameters({"F_static": 120.0})
+        slave.initialize(0.0)
+        with pytest.raises(SlaveError, match=r"setReal of F_static = 5 failed"):
+            slave.set_real(["F_static"], [5.0])  # a fixed parameter, after initialisation
+    finally:
+        slave.terminate()

@@ -16,7 +16,6 @@ import math
 
 import numpy as np
 
-from ..slaves.base import SlaveError
 from .tick import Tick
 
 
@@ -54,8 +53,7 @@ class FmuAlgorithm(Algorithm):
         f1, answer = self.advance(t, dt, x0, speed)
         self.prev, self.f_prev, self.answer = self.answer, self.f, answer
         if not math.isfinite(float(answer.values.sum()) + float(f1.sum())):
-            raise SlaveError(f"non-finite output at t = {t + dt:.4f} s", "catenary",
-                             self.system.cat.last_log_lines())
+            raise self.system.non_finite(t + dt, answer, f1)
         self.f = f1
         return Tick(x1, f1, answer.wire_height, answer.wire_velocity, self.system.heads,
                     answer.support_uplift)

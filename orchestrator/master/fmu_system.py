@@ -313,6 +313,17 @@ class FmuSystem:
             f[k], self.heads[k] = p.get_real(["contact_force", "head_height"])
         return f
 
+    def non_finite(self, t: float, answer: CatenaryAnswer, forces) -> SlaveError:
+        """The error for non-finite outputs after a step, naming each FMU and variable."""
+        nan_pans = [k for k, f in enumerate(forces) if not math.isfinite(f)]
+        bad = [f"{self.pans[k].name}.contact_force = {forces[k]}" for k in nan_pans]
+        bad += [f"catenary.{n} = {v}" for n, v in zip(self._answer_names, answer.values)
+                if not math.isfinite(v)]
+        culprit = self.pans[nan_pans[0]] if nan_pans else self.cat
+        shown = ", ".join(bad[:6]) + (f" and {len(bad) - 6} more" if len(bad) > 6 else "")
+        return SlaveError(f"non-finite output at t = {t:.4f} s: {shown}", culprit.name,
+                          culprit.last_log_lines())
+
     def read_heads(self) -> None:
         self.heads = np.array([p.get_real(["head_height"])[0] for p in self.pans])
 

@@ -81,23 +81,29 @@ class FmuSlave(SlaveBase):
 
     # -- variables ------------------------------------------------------------------------------
     def set_parameters(self, values: Mapping[str, Any]) -> None:
-        by_type: dict[str, tuple[list, list]] = {}
+        by_type: dict[str, tuple[list, list, list]] = {}
         for name, value in values.items():
             if name not in self.variables:
                 raise SlaveError(f"{self.name}: no parameter named {name}", self.name)
             t = self.variables[name].type
-            by_type.setdefault(t, ([], []))
+            by_type.setdefault(t, ([], [], []))
             by_type[t][0].append(self.variables[name].value_reference)
             by_type[t][1].append(value)
-        for t, (vr, vals) in by_type.items():
+            by_type[t][2].append(f"{name} = {value!r}")
+        for t, (vr, vals, said) in by_type.items():
+            what = ", ".join(said)
             if t == "Real":
-                self._call("setReal", lambda: self._fmu.setReal(vr, [float(v) for v in vals]))
+                self._call(f"setReal of {what}",
+                           lambda: self._fmu.setReal(vr, [float(v) for v in vals]))
             elif t in ("Integer", "Enumeration"):
-                self._call("setInteger", lambda: self._fmu.setInteger(vr, [int(v) for v in vals]))
+                self._call(f"setInteger of {what}",
+                           lambda: self._fmu.setInteger(vr, [int(v) for v in vals]))
             elif t == "Boolean":
-                self._call("setBoolean", lambda: self._fmu.setBoolean(vr, [bool(v) for v in vals]))
+                self._call(f"setBoolean of {what}",
+                           lambda: self._fmu.setBoolean(vr, [bool(v) for v in vals]))
             elif t == "String":
-                self._call("setString", lambda: self._fmu.setString(vr, [str(v) for v in vals]))
+                self._call(f"setString of {what}",
+                           lambda: self._fmu.setString(vr, [str(v) for v in vals]))
 
     def fast(self, names: Sequence[str]):
         """(set, get) callables bound to these variables' value references, for hot loops: no
@@ -110,7 +116,12 @@ class FmuSlave(SlaveBase):
     def set_real(self, names: Sequence[str], values: Iterable[float]) -> None:
         vr = self.vrs(names)
         vals = [float(v) for v in values]
-        self._call("setReal", lambda: self._fmu.setReal(vr, vals))
+        try:
+            self._call("setReal", lambda: self._fmu.setReal(vr, vals))
+        except SlaveError as exc:  # name what was set (formatted only on failure)
+            said = ", ".join(f"{n} = {v:g}" for n, v in zip(names, vals))
+            raise SlaveError(f"{self.name}: setReal of {said} failed", self.name,
+                             exc.log_lines) from None
 
     def get_real(self, names: Sequence[str]) -> list[float]:
         vr = self.vrs(names)

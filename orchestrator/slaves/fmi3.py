@@ -139,12 +139,17 @@ class Fmu3Slave(SlaveBase):
             raise SlaveError(f"{self.name}: {', '.join(wrong)}: expected {expected} variables",
                              self.name)
 
-    def _set(self, fmi3_type: str, vr: list[int], values: list) -> None:
+    def _set(self, fmi3_type: str, vr: list[int], values: list, names=()) -> None:
         setter = getattr(self._fmu, f"set{fmi3_type}", None)
         if setter is None or fmi3_type in ("Binary", "Clock"):
             raise SlaveError(f"{self.name}: variables of type {fmi3_type} cannot be set "
                              "by this master", self.name)
-        self._call(f"set{fmi3_type}", lambda: setter(vr, values))
+        try:
+            self._call(f"set{fmi3_type}", lambda: setter(vr, values))
+        except SlaveError as exc:  # name what was set (formatted only on failure)
+            said = ", ".join(f"{n} = {v!r}" for n, v in zip(names, values)) or "values"
+            raise SlaveError(f"{self.name}: set{fmi3_type} of {said} failed", self.name,
+                             exc.log_lines) from None
 
     def _get(self, names: Sequence[str]) -> list:
         out: list = [None] * len(names)
@@ -174,13 +179,13 @@ class Fmu3Slave(SlaveBase):
                 vals = raw
             if t == "Enumeration":
                 t = "Int64"  # FMI 3: enumerations are set as Int64
-            self._set(t, vr, vals)
+            self._set(t, vr, vals, [names[i] for i in pos])
 
     def set_real(self, names: Sequence[str], values: Iterable[float]) -> None:
         self._check_kind(names, FLOAT_TYPES, "Real (Float64/Float32)")
         values = [float(v) for v in values]
         for t, (pos, vr) in self._by_type(names).items():
-            self._set(t, vr, [values[i] for i in pos])
+            self._set(t, vr, [values[i] for i in pos], [names[i] for i in pos])
 
     def get_real(self, names: Sequence[str]) -> list[float]:
         self._check_kind(names, FLOAT_TYPES, "Real (Float64/Float32)")
