@@ -223,3 +223,23 @@ class CatenaryStepper:
 
     def support_uplift(self):
         return self.dyn.support_uplift()
+
+
+def check_catenary(config: Mapping[str, Any]) -> tuple[list[str], dict]:
+    """(problems, line facts) of a catenary configuration, without building the model: the
+    settings are checked and the line definition read (nothing is form-found), so a scenario
+    check can name a bad preset or line file before anything runs. The facts: support_x_m,
+    the contact wire's wave speed sqrt(T / m) and the pre-sag. Registered as the
+    `ocl_cosim.checks` entry point `catenary`."""
+    try:
+        cfg = CatenaryConfig.from_mapping(config)
+        line = load_line(cfg.line)
+        if cfg.presag_per_mille is not None:
+            line = line.with_presag(cfg.presag_per_mille)
+        line = line.with_tensions(cfg.contact_wire_tension_N, cfg.messenger_wire_tension_N)
+    except (CatenaryConfigError, LineDefinitionError) as exc:
+        return [str(exc)], {}
+    cw = line.contact_wire
+    return [], {"support_x_m": list(line.support_x_m),
+                "wave_speed_m_s": math.sqrt(cw.tension_N / cw.mass_kg_per_m),
+                "presag_per_mille": line.presag.per_mille}

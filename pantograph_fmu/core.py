@@ -21,3 +21,14 @@ def create_pantograph(config: Mapping[str, Any]) -> LumpedPantograph:
             f"max_substep_s: expected a positive time in s, got {substep!r}", key="max_substep_s")
     params = load_params(config)
     return LumpedPantograph(params, max_substep=float(substep))
+
+
+def check_pantograph(config: Mapping[str, Any]) -> tuple[list[str], dict]:
+    """(problems, facts) of a pantograph configuration: the preset and every parameter checked
+    as `create_pantograph` would (cheap: nothing is integrated). Registered as the
+    `ocl_cosim.checks` entry point `pantograph`."""
+    try:
+        create_pantograph(config)
+    except PantographParameterError as exc:
+        return [str(exc)], {}
+    return [], {}

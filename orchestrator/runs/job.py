@@ -38,7 +38,7 @@ class Job:
     folder: ResultsFolder
 
     def warnings(self) -> list[str]:
-        out = []
+        out = list(self.scenario.warnings)
         if self.scenario.time_step_s > LONG_STEP_S:
             out.append(f"run.time_step_s = {self.scenario.time_step_s * 1e3:g} ms is long for "
                        "the contact (13 Hz head-contact mode): at 5 ms the standard deviation is "

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from ..problems import InputProblems
+from .checks import check_models
 from .parse import Scenario, ScenarioError, parse_scenario, read_scenario_data
 
 
@@ -88,8 +89,9 @@ def apply_overrides(data: Mapping[str, Any], overrides: Sequence[str]) -> dict:
 
 def load_run_scenario(path: str | os.PathLike, overrides: Sequence[str] = ()) -> \
         tuple[Scenario, dict]:
-    """The scenario of a file with the overrides applied, and its data as run. Raises
-    ScenarioError (file, TOML, values, pantograph keys) or SetError."""
+    """The scenario of a file with the overrides applied, and its data as run, checked with
+    the model cores (`checks.check_models`: line, pantographs, evaluation section; warnings in
+    `scenario.warnings`). Raises ScenarioError (every problem at once) or SetError."""
     path = Path(path)
     data = apply_overrides(read_scenario_data(path), overrides)
     origin = f"{path} (with --set {' '.join(overrides)})" if overrides else str(path)
@@ -97,6 +99,10 @@ def load_run_scenario(path: str | os.PathLike, overrides: Sequence[str] = ()) ->
         scenario = parse_scenario(data, origin=str(path), base_dir=path.resolve().parent)
     except ScenarioError as exc:
         raise ScenarioError(origin, exc.problems) from None
+    problems, warnings = check_models(scenario)
+    if problems:
+        raise ScenarioError(origin, problems)
+    scenario = dataclasses.replace(scenario, warnings=tuple(warnings))
     if overrides:
         scenario = dataclasses.replace(scenario, name=overridden_name(scenario.name, overrides))
     return scenario, data

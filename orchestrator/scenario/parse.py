@@ -67,6 +67,7 @@ class Scenario:
     end_time_s: float | None = None
     sources: Mapping[str, str] = field(default_factory=dict)
     data: Mapping[str, Any] = field(default_factory=dict)  # as read, for the run record
+    warnings: tuple[str, ...] = ()  # values that run but deserve a look (scenario.checks)
 
     @property
     def speed_km_h(self) -> float:

@@ -56,3 +56,15 @@ def factory(name: str) -> Callable[[Mapping[str, Any]], Any]:
         raise CoreNotFound(f"no model core named {name!r} is installed (entry point group "
                            f"{GROUP}); reinstall the package with `pip install -e .`")
     return found[0].load()
+
+
+CHECK_GROUP = "ocl_cosim.checks"
+
+
+def check(name: str, config: Mapping[str, Any]) -> tuple[list[str], dict]:
+    """(problems, facts) of a model core's configuration from its `ocl_cosim.checks` entry
+    point, without building the model; ([], {}) when no such check is installed."""
+    found = [ep for ep in entry_points(group=CHECK_GROUP) if ep.name == name]
+    if not found:
+        return [], {}
+    return found[0].load()(config)
