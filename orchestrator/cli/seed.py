@@ -24,4 +24,9 @@ def main(args) -> int:
             print(f"  {'holds' if f['holds'] else 'DIFFERS':7}  {f['finding']}\n"
                   f"           {f['measure']}{why}")
         print(f"\nfigures and tables in {out}")
-    return 0 if all(f["holds"] for f in result["findings"]) else 1
+    differ = [f for f in result["findings"] if not f["holds"]]
+    if differ:  # the exit code says so; so does the message
+        say(f"exit code 1: {len(differ)} of {len(result['findings'])} findings differ from the "
+            "seed paper (each with its reason in docs/seed-presag/why.md); the study itself "
+            "ran to the end")
+    return 0 if not differ else 1

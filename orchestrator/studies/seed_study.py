@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import json
 import logging
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
@@ -48,8 +48,16 @@ def study(out: Path, workers: int | None, quick: bool = False, say=log.info) -> 
     # optimal pre-sag per class and speed, from the grid already run
     jobs = [(sweeps[c], out / c / "runs", (f"run.speed_km_h={toml_value(v)}",), list(presags), 0.02)
             for c in classes for v in speeds]
+    say(f"optimal pre-sag: {len(jobs)} cases (each a bounded search from the grid, reusing "
+        "its runs)")
+    opt: list = [None] * len(jobs)
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        opt = list(pool.map(optimise_case, *zip(*jobs)))
+        futures = {pool.submit(optimise_case, *job): i for i, job in enumerate(jobs)}
+        for n, fut in enumerate(as_completed(futures), 1):
+            i = futures[fut]
+            opt[i] = fut.result()
+            say(f"  [{n}/{len(jobs)}] {jobs[i][0].name} {' '.join(opt[i]['case'])}: best "
+                f"pre-sag {opt[i]['best_presag_per_mille']:.3f} per mille")
     best = {c: np.array([o["best_presag_per_mille"] for o in opt[i * len(speeds):
                                                                   (i + 1) * len(speeds)]])
             for i, c in enumerate(classes)}
