@@ -13,6 +13,19 @@ def _pyplot():
     return plt
 
 
+def _event_marks(ax, ts) -> None:
+    """Vertical marks where the scenario's events act, at the leading pantograph's position."""
+    for e in ts.info.get("events", []):
+        if not e.get("in_run", True):
+            continue
+        i = min(int(round(e["time_s"] / (ts.time_s[1] - ts.time_s[0]))), ts.time_s.size - 1)
+        what = (f"{e['speed_km_h']:g} km/h" if "speed_km_h" in e
+                else f"uplift {e['uplift_change_N']:+g} N")
+        ax.axvline(ts.x_m[i, 0], color="tab:red", lw=0.8, ls=":")
+        ax.annotate(f"event: {what}", (ts.x_m[i, 0], 1.0), xycoords=("data", "axes fraction"),
+                    rotation=90, va="top", ha="right", fontsize=7, color="tab:red")
+
+
 def plot_contact_force(ts, section_m, title: str, path, cutoff_hz: float = 20.0) -> None:
     plt = _pyplot()
     fs = 1.0 / (ts.time_s[1] - ts.time_s[0])
@@ -26,6 +39,7 @@ def plot_contact_force(ts, section_m, title: str, path, cutoff_hz: float = 20.0)
     ax.axvspan(*section_m, color="0.9", zorder=0, label="evaluation section")
     for xs in ts.support_x_m:
         ax.axvline(xs, color="0.75", lw=0.6, zorder=0)
+    _event_marks(ax, ts)
     ax.set_xlabel("position of the pantograph along the line [m] (grey lines: supports)")
     ax.set_ylabel("contact force [N]")
     ax.set_title(title)
@@ -42,14 +56,25 @@ def plot_heights(ts, title: str, path) -> None:
         a1.plot(ts.x_m[:, k], ts.wire_height_m[:, k], lw=1.0, label=f"wire at pantograph {k + 1}")
         a1.plot(ts.x_m[:, k], ts.head_height_m[:, k], lw=0.8, ls="--",
                 label=f"head of pantograph {k + 1}")
+    lo, hi = float(ts.x_m.min()), float(ts.x_m.max())
+    for xs in ts.support_x_m:
+        if lo <= xs <= hi:
+            a1.axvline(xs, color="0.75", lw=0.6, zorder=0)
+    a1.set_xlim(lo, hi)
+    _event_marks(a1, ts)
+    a1.set_xlabel("position of each pantograph along the line [m] (grey lines: supports)")
     a1.set_ylabel("height above rail [m]")
     a1.set_title(title)
     a1.legend(fontsize=8)
     a1.grid(alpha=0.25)
     x_lead = ts.x_m[:, 0]
-    a2.plot(x_lead, 1e3 * ts.support_uplift_m, lw=0.7)
-    a2.set_xlabel("position of the leading pantograph [m]")
+    for j in range(ts.support_uplift_m.shape[1]):
+        a2.plot(x_lead, 1e3 * ts.support_uplift_m[:, j], lw=0.7,
+                label=f"support {j + 1} (x = {ts.support_x_m[j]:g} m)")
+    _event_marks(a2, ts)
+    a2.set_xlabel("position of the leading pantograph along the line [m]")
     a2.set_ylabel("uplift at the supports [mm]")
+    a2.legend(fontsize=7, ncol=max(1, ts.support_uplift_m.shape[1] // 8), loc="upper left")
     a2.grid(alpha=0.25)
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -69,7 +69,10 @@ def write_plots(ts: TimeSeries, scenario: Scenario, metrics: list[dict] | None,
                 out: Path) -> list[str]:
     from ..analysis.plots import plot_contact_force, plot_heights
 
-    title = f"{scenario.name}: {scenario.speed_km_h:g} km/h"
+    speeds = [e["speed_km_h"] for e in ts.info.get("events", [])
+              if "speed_km_h" in e and e.get("in_run", True)]
+    speed = " -> ".join(f"{v:g}" for v in [scenario.speed_km_h, *speeds])
+    title = f"{scenario.name}: {speed} km/h"
     written = []
     try:
         section = evaluation_section(ts.support_x_m, scenario.evaluation_spans)
