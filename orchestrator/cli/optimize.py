@@ -6,7 +6,6 @@ from __future__ import annotations
 import tomllib
 from pathlib import Path
 
-from ..studies import optimize as optimize_study
 from ..studies.optimize import run_optimize
 from ..studies.sweep import SweepError
 from .progress import error, say
@@ -14,10 +13,19 @@ from .progress import error, say
 
 def register(sub) -> None:
     p = sub.add_parser("optimize", help="the pre-sag minimising the contact-force std per case",
-                       description=optimize_study.__doc__.split("\n\n")[0])
-    p.add_argument("sweep", help="sweep file with the cases as axes and an [optimize] table")
-    p.add_argument("--out", default=None, metavar="DIR")
-    p.add_argument("--workers", type=int, default=None, metavar="N")
+                       description="Find, for every case of a sweep file (the combinations of "
+                                   "its axes other than the pre-sag), the contact-wire pre-sag "
+                                   "that minimises the contact-force standard deviation: a "
+                                   "coarse grid (the file's pre-sag axis or [optimize] "
+                                   "grid_per_mille), then a bounded search between its best "
+                                   "neighbours. Runs are stored and reused (docs/sweeps.md).")
+    p.add_argument("sweep", metavar="SWEEP.toml",
+                   help="sweep file: the cases as axes; the pre-sag grid as its "
+                        "line.presag_per_mille axis or an [optimize] table")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="results folder: runs/ and optimum.csv (default results/optimize-NAME)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="cases optimised in parallel (default: the number of CPUs)")
     p.set_defaults(handler=main)
 
 

@@ -5,20 +5,18 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..studies import sweep as sweep_study
 from ..studies.sweep import SweepError, load_sweep, run_sweep
 from .progress import error, say
 from .signals import StopRequest
 
 
-def sweep_doc() -> str:
-    return sweep_study.__doc__.split("\n\n")[0]
-
-
 def register(sub) -> None:
     p = sub.add_parser("sweep", help="a grid of runs in parallel, resumable, one result table",
-                       description=sweep_doc())
-    p.add_argument("sweep", help="sweep file (TOML)")
+                       description="Run every combination of a sweep file's axes (scenario "
+                                   "keys) on its base scenario, in parallel; each run is stored "
+                                   "as it finishes, so the same command resumes an interrupted "
+                                   "sweep; one result table (docs/sweeps.md).")
+    p.add_argument("sweep", metavar="SWEEP.toml", help="sweep file (docs/sweeps.md)")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="results folder (default results/sweep-NAME)")
     p.add_argument("--workers", type=int, default=None, metavar="N",

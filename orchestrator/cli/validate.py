@@ -23,7 +23,11 @@ from .signals import StopRequest
 
 def register(sub) -> None:
     p = sub.add_parser("validate", help="scripted validation runs with a pass/fail table",
-                       description=__doc__.split("\n\n")[0])
+                       description="Scripted validation: en50318-2002 runs the EN 50318:2002 "
+                                   "reference cases at 250 and 300 km/h against the verified "
+                                   "acceptance ranges; seed-presag runs the seed paper's pre-sag "
+                                   "study and checks its findings. Exit 0 when every check "
+                                   "passes, 1 otherwise.")
     p.add_argument("case", nargs="?", default="en50318-2002",
                    choices=sorted([*CASES, "seed-presag"]),
                    help="validation case (default en50318-2002); seed-presag: the seed paper's "
