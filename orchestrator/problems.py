@@ -25,3 +25,14 @@ class InputProblems(ValueError):
         body = "\n".join(f"  - {p}" for p in self.problems)
         head = f"invalid {self.kind} {self.origin}" if self.origin else f"invalid {self.kind}"
         return f"{head}:\n{body}"
+
+
+class InputProblem(InputProblems):
+    """One problem, said in one message (a command-line option, a sweep file, an FMU that
+    refuses the scenario): the message is the whole text."""
+
+    def __init__(self, message: str):
+        super().__init__("", [message])
+
+    def format(self) -> str:
+        return self.problems[0]

@@ -16,7 +16,6 @@ import hashlib
 import json
 import shutil
 import subprocess
-import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +32,7 @@ from orchestrator.slaves.fmi2 import FmuSlave  # noqa: E402
 from orchestrator.slaves.opening import open_slave  # noqa: E402
 from orchestrator.slaves.interface import read_interface  # noqa: E402
 from orchestrator.slaves.roles import check_role  # noqa: E402
+from vendor_min_fmu import compiler, zip_fmu  # noqa: E402
 from test_vendor import (MEAN_FORCE_REL, STATIC_FORCE_N, VENDOR_MAP, map_toml,  # noqa: E402
                          ocl, scenario_file)
 
@@ -42,21 +42,6 @@ DESCRIPTION = HERE / "fmi3_pantograph.xml"
 MODEL_IDENTIFIER = "vendor3_pantograph"
 C_CODE = Path(fmpy.__file__).parent / "c-code"  # fmi3Functions.h and friends
 STEP_S = 1e-3
-
-
-def compiler() -> str | None:
-    for name in ("cc", "gcc", "clang"):
-        if shutil.which(name):
-            return shutil.which(name)
-    return None
-
-
-def zip_fmu(folder: Path, dest: Path) -> Path:
-    with zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as zf:
-        for f in sorted(folder.rglob("*")):
-            if f.is_file():
-                zf.write(f, f.relative_to(folder).as_posix())
-    return dest
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,7 @@ from typing import Any, Mapping
 
 from ..master.fmu_system import FmuSystem
 from ..master.monolithic import CoreSystem
-from ..problems import InputProblems
+from ..problems import InputProblem
 from ..scenario import Scenario
 from ..slaves.base import SlaveError
 from ..slaves.cores import factory
@@ -23,16 +23,8 @@ from .parameters import (core_catenary_config, core_pantograph_configs,
                          fmu_catenary_parameters, fmu_pantograph_parameters)
 
 
-class InputError(InputProblems):
+class InputError(InputProblem):
     """The models or FMUs refuse the scenario before the run starts."""
-
-    kind = "input for"
-
-    def __init__(self, message: str, origin: str = ""):
-        super().__init__(origin, [message])
-
-    def format(self) -> str:
-        return self.problems[0]
 
 
 @dataclass(frozen=True)

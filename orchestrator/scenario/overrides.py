@@ -18,21 +18,13 @@ import tomllib
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from ..problems import InputProblems
+from ..problems import InputProblem
 from .checks import check_models
 from .parse import Scenario, ScenarioError, parse_scenario, read_scenario_data
 
 
-class SetError(InputProblems):
+class SetError(InputProblem):
     """A --set argument that cannot be applied; the message names it."""
-
-    kind = "--set"
-
-    def __init__(self, message: str):
-        super().__init__("", [message])
-
-    def format(self) -> str:
-        return self.problems[0]
 
 
 # -- overrides ----------------------------------------------------------------------------------

@@ -7,23 +7,15 @@ from pathlib import Path
 from .base import SlaveError
 from .fmi2 import FmuSlave
 from .fmi3 import Fmu3Slave
+from .interface import FmuReadError, declared_version
 
 
 def fmi_version(path: str | Path) -> str:
     """The fmiVersion attribute of the FMU's model description (zip archive or folder)."""
-    import zipfile
-    from xml.etree import ElementTree as ET
-
-    p = Path(path)
     try:
-        if p.is_dir():
-            root = ET.parse(p / "modelDescription.xml").getroot()
-        else:
-            with zipfile.ZipFile(p) as zf:
-                root = ET.fromstring(zf.read("modelDescription.xml"))
-    except (OSError, KeyError, zipfile.BadZipFile, ET.ParseError) as exc:
-        raise SlaveError(f"{p}: not a readable FMU ({type(exc).__name__}: {exc})") from None
-    return root.get("fmiVersion") or ""
+        return declared_version(Path(path))
+    except FmuReadError as exc:
+        raise SlaveError(str(exc)) from None
 
 
 def open_slave(path: str | Path, instance_name: str):

@@ -39,7 +39,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from ..analysis.quantities import QUANTITIES
-from ..problems import InputProblems
+from ..problems import InputProblem
 from ..runs.fmus import fmu_dir, prepare_fmus
 from ..scenario import ScenarioError, SetError, load_run_scenario
 from .workers import PoolError, run_dask, run_pool
@@ -47,16 +47,8 @@ from .workers import PoolError, run_dask, run_pool
 log = logging.getLogger(__name__)
 
 
-class SweepError(InputProblems):
+class SweepError(InputProblem):
     """A sweep file (or option) that cannot run; the message says what and where."""
-
-    kind = "sweep"
-
-    def __init__(self, message: str):
-        super().__init__("", [message])
-
-    def format(self) -> str:
-        return self.problems[0]
 
 
 @dataclass(frozen=True)
