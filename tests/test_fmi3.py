@@ -130,7 +130,7 @@ def test_a_parameter_the_fmu_refuses_is_a_slave_error_with_its_log(fmu3):
     try:
         with pytest.raises(SlaveError) as info:
             s.set_parameters({"k_contact": -1.0})
-        assert "setFloat64 failed" in str(info.value)
+        assert "setFloat64 of k_contact = -1.0 failed" in str(info.value)  # names what was set
         assert "k_contact must be > 0 N/mm, got -1" in str(info.value)
     finally:
         s.terminate()
@@ -211,7 +211,7 @@ def test_an_fmu_error_at_start_is_reported_with_its_log_and_no_traceback(fmu3, t
                          "parameters = { k_contact = -1.0 }")
     code, _, err = ocl("run", path, "--out", tmp_path / "out", "--fmu-dir", fmu3["dir"])
     assert code == 2 and "Traceback" not in err
-    assert "pantograph_1: setFloat64 failed" in err
+    assert "pantograph_1: setFloat64 of k_contact = -1.0 failed" in err
     assert "k_contact must be > 0 N/mm, got -1" in err  # the FMU's own log line
 
 
