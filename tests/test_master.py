@@ -211,8 +211,8 @@ def test_auto_takes_the_most_accurate_algorithm_the_slaves_support():
     assert r.algorithm == "predicted-implicit" and "rollback" in r.algorithm_reason
     cat, pan = MockCatenary(), MockPantograph()
     pan.can_get_set_state = False
-    r = Run(cat, pan)
-    assert r.algorithm == "extrapolation" and "cannot roll back" in r.algorithm_reason
+    r = Run(cat, pan)  # the catenary predicts: the pantograph steps once on its prediction
+    assert r.algorithm == "predicted-explicit" and "cannot roll back" in r.algorithm_reason
     with pytest.raises(ValueError, match="algorithm"):
         Run(MockCatenary(), MockPantograph(), "newton")
 
@@ -351,3 +351,24 @@ def test_a_non_finite_output_names_the_fmu_and_the_variable():
         run_with(MockCatenary(), NanPantograph(), "jacobi")
     assert "pantograph_1.contact_force = nan" in str(err.value)
     assert err.value.partial.time_s.size == 3  # what was recorded before is kept
+
+
+def test_predicted_explicit_steps_the_pantograph_on_the_predicted_wire_once():
+    """No rollback: the pantograph gets the wire the catenary predicts at the step end under
+    the extrapolated force (ramped, since this mock takes a rate), the catenary then the force
+    ramped to the pantograph's own end force."""
+    cat, pan = MockCatenary(), MockPantograph()
+    pan.can_get_set_state = False
+    ts, r = run_with(cat, pan)
+    assert r.algorithm == "predicted-explicit"
+    assert not any(c[0] == "rollback" for c in pan.calls)
+    f = ts.contact_force_N[:, 0]
+    for i, (cs, ps) in enumerate(zip(steps(cat), steps(pan))):
+        guess = 2 * f[i] - (f[i - 1] if i else f[0])
+        w_end = cs[3]["pantograph_1.wire_height_free"] + C * guess
+        w0 = ts.wire_height_m[i, 0]
+        assert ps[3]["wire_height"] == pytest.approx(w0)
+        assert ps[3]["wire_height_rate"] == pytest.approx((w_end - w0) / H, rel=1e-9)
+        assert cs[3]["pantograph_1.force"] + cs[3]["pantograph_1.force_rate"] * H == \
+            pytest.approx(f[i + 1])
+

@@ -123,8 +123,8 @@ def test_the_wire_height_only_fmu_runs_the_en50318_case_through_map_alone(vendor
         to.contact_force_1_N[first[1]].mean(), abs=VENDOR_MIN_FIRST_SPAN_ABS_N)
     assert mv["std"] == pytest.approx(mo["std"], rel=VENDOR_MIN_STD_REL)
     assert mv["mean"] == pytest.approx(mo["mean"], abs=VENDOR_MIN_MEAN_ABS_N)
-    # no rollback, no wire rate: extrapolation, and the reason says what the FMU lacks
-    assert rv["master"] == "extrapolation"
+    # no rollback, no wire rate: predicted-explicit, and the reason says what the FMU lacks
+    assert rv["master"] == "predicted-explicit"
     assert "takes neither the catenary's prediction" in rv["driver_info"]["master_reason"]
 
 
@@ -132,7 +132,7 @@ def test_speed_as_a_parameter_cannot_follow_speed_events(vendor_min, tmp_path, c
     from orchestrator.cli import main
 
     shutil.copy(vendor_min, tmp_path / "VendorMinPantograph.fmu")
-    path = _scenario(tmp_path, "vendor-ev", VENDOR_TABLE, 125.0)
+    path = _scenario(tmp_path, "vendor-ev", VENDOR_TABLE, 400.0)
     path.write_text(path.read_text() + "\n[[event]]\ntime_s = 0.2\nspeed_km_h = 250.0\n")
     code = main(["run", str(path), "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err

@@ -35,11 +35,12 @@ DIM_AGREEMENT_M = 1e-4
 BENCHMARK_DROPPER_ABS_M = 1e-2
 
 # A vendor pantograph FMU with only the wire height as input (tests/vendor_min_pantograph.c:
-# symplectic Euler sub-steps, the wire held over each step, no rollback: extrapolation coupling)
-# against our pantograph preset with the same parameters (trapezoidal, wire ramped,
-# predicted-implicit), EN 50318 300 km/h, spans 5-6. Measured: std -1.1 %, mean +0.03 N; the
-# issue asks 1 % for the std, which the held input and the other integrator do not reach yet.
-VENDOR_MIN_STD_REL = 0.015
+# symplectic Euler sub-steps, the wire held over each step, no rollback: predicted-explicit
+# coupling) against our pantograph preset with the same parameters (trapezoidal, wire ramped,
+# predicted-implicit): within 1 % (issue 11). Measured, EN 50318 300 km/h spans 5-6: -0.6 %
+# (x 30-570 m), mean +0.02 N; seed-base 330 km/h: +0.99 %; at 0.5 ms the seed case is +0.5 %:
+# the rest is the vendor's own integrator.
+VENDOR_MIN_STD_REL = 0.01
 VENDOR_MIN_MEAN_ABS_N = 1.0
 # The static start: the mean force over the first span within 1 N of our pantograph's (no
 # start-up transient after the settling), and the settled static force equal to ours.

@@ -5,6 +5,7 @@ support) and why. The names are the scenario's (`scenario.ALGORITHM_NAMES`).
   the prediction (`wire_height_free`, `wire_compliance`) or can roll back and take a wire rate
   (`wire_height_rate`): trial steps see the trial force only through the wire's motion;
 - implicit needs every FMU to roll back;
+- predicted-explicit needs the catenary's prediction, nothing of the pantographs;
 - jacobi, gauss-seidel and extrapolation need nothing but doStep.
 """
 
@@ -12,13 +13,13 @@ from __future__ import annotations
 
 from ..scenario import ALGORITHM_NAMES
 from ..slaves.base import SlaveError
-from .explicit import Extrapolation, GaussSeidel, Jacobi
+from .explicit import Extrapolation, GaussSeidel, Jacobi, PredictedExplicit
 from .implicit import Implicit
 from .monolithic import CoreSystem, Monolithic
 from .predicted_implicit import PredictedImplicit
 
-FMU_ALGORITHMS = {a.name: a for a in (PredictedImplicit, Implicit, Jacobi, GaussSeidel,
-                                      Extrapolation)}
+FMU_ALGORITHMS = {a.name: a for a in (PredictedImplicit, Implicit, PredictedExplicit, Jacobi,
+                                      GaussSeidel, Extrapolation)}
 assert set(FMU_ALGORITHMS) == set(ALGORITHM_NAMES) - {"auto"}, "one list of algorithm names"
 
 
@@ -45,6 +46,9 @@ def _choice(system, asked: str) -> tuple[str, str]:
                          "outputs and pantographs with the inputs wire_height_free and "
                          "wire_compliance or with canGetAndSetFMUstate and "
                          "wire_height_rate", "master")
+    if asked == "predicted-explicit" and not system.predicts:
+        raise SlaveError("predicted-explicit coupling needs the catenary's prediction outputs "
+                         "(pantograph_k.wire_height_free, pantograph_k.compliance_j)", "master")
     if asked == "implicit" and rollback:
         raise SlaveError("implicit coupling rolls every FMU back, but "
                          f"{', '.join(rollback)} cannot get and set its state "
@@ -66,5 +70,10 @@ def _choice(system, asked: str) -> tuple[str, str]:
     if not rollback:
         return "implicit", (f"every FMU can roll back and {why}: implicit steps with a "
                             "finite-difference interface Jacobian")
+    if system.predicts:
+        return "predicted-explicit", (
+            f"{', '.join(rollback)} cannot roll back and {why}: the pantographs step once on "
+            "the wire the catenary predicts under the extrapolated force, the catenary then "
+            "with their forces")
     return "extrapolation", (f"{', '.join(rollback)} cannot roll back and {why}: inputs are "
                              "extrapolated linearly over each step")

@@ -14,8 +14,8 @@ what was expected (`ScenarioError`).
     [run]         speed_km_h; start_m; one of end_m (where the leading pantograph stops),
                   length_m (the distance it runs) or end_time_s (the run's duration);
                   time_step_s; element_length_m; rho_inf;
-                  algorithm (auto | predicted-implicit | implicit | jacobi | gauss-seidel |
-                  extrapolation)
+                  algorithm (auto | predicted-implicit | implicit | predicted-explicit |
+                  jacobi | gauss-seidel | extrapolation)
     [evaluation]  spans = [5, 6] (1-based, inclusive); cutoff_hz = 20
     [[event]]     time_s; speed_km_h or uplift_change_N; pantograph (1-based, for the uplift;
                   default every one); ramp_s (0: a step change). See orchestrator/master/schedule.py.
@@ -79,8 +79,8 @@ _LINE_KEYS = {"preset", "file", "presag_per_mille", "contact_wire_tension_N",
 _RUN_KEYS = {"speed_km_h", "start_m", "end_m", "length_m", "end_time_s", "time_step_s",
              "element_length_m", "rho_inf",
              "algorithm"}
-ALGORITHM_NAMES = ("auto", "predicted-implicit", "implicit", "jacobi", "gauss-seidel",
-                   "extrapolation")
+ALGORITHM_NAMES = ("auto", "predicted-implicit", "implicit", "predicted-explicit", "jacobi",
+                   "gauss-seidel", "extrapolation")
 _EVAL_KEYS = {"spans", "cutoff_hz"}
 _EVENT_KEYS = {"time_s", "speed_km_h", "uplift_change_N", "pantograph", "ramp_s"}
 _OUTPUT_KEYS = {"record"}

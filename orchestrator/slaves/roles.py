@@ -211,10 +211,9 @@ def _costs(interface: Interface, role: str, spec, mapped: Mapping[str, str]) -> 
         how = ("implicit with rollback (about 4x the cost of predicted-implicit, as accurate "
                "at 1 ms; docs/coupling.md)")
     else:
-        how = ("extrapolation, since it cannot roll back (explicit: on the EN 50318 case at "
-               "1 ms its std is within 0.3 % of the converged one but its force series is off "
-               "by 4 N RMS, 18 N at worst, against the monolithic one; +8.7 % std at 5 ms: "
-               "docs/coupling.md)")
+        how = ("predicted-explicit, since it cannot roll back: it steps once on the wire the "
+               "catenary predicts at the step's end (EN 50318 300 km/h, the C test FMU of "
+               "tests/test_vendor_min.py: std within 0.6 % of our pantograph's; docs/coupling.md)")
     return notes + [f"master algorithm with Catenary.fmu: {how}"]
 
 
