@@ -188,7 +188,8 @@ def test_build_fmus_command_fixes_the_counts(tmp_path, capsys):
 
     cli_build.register(parser.add_subparsers(dest="command"))
     args = parser.parse_args(["build-fmus", "--out", str(tmp_path), "--slots", "0"])
-    assert args.handler(args) == 1 and "slots: expected" in capsys.readouterr().err
+    # a usage error: exit 2, as every other command's
+    assert args.handler(args) == 2 and "--slots 0: expected" in capsys.readouterr().err
     args = parser.parse_args(["build-fmus", "--out", str(tmp_path), "--slots", "3",
                               "--supports", "12"])
     assert args.handler(args) == 0

@@ -211,7 +211,8 @@ def test_vendor_pantograph_runs_through_the_scenario_map(fmus):
     out = tmp / "out"
     code, stdout, err = ocl("run", path, "--out", out, "--fmu-dir", fmus["dir"])
     assert code == 0, err
-    assert "master extrapolation" in stdout
+    # no rollback: one step on the catenary's prediction (predicted-explicit)
+    assert "master predicted-explicit" in stdout
     frame = pd.read_parquet(out / "timeseries.parquet")
     force = frame["contact_force_1_N"].to_numpy()
     assert np.all(np.isfinite(force)) and len(force) == 793
@@ -220,7 +221,7 @@ def test_vendor_pantograph_runs_through_the_scenario_map(fmus):
     head = frame["head_height_1_m"].to_numpy()
     assert np.all(np.abs(head - 5.3) < 0.2)  # mm converted to m
     record = json.loads((out / "run.json").read_text())
-    assert record["status"] == "done" and record["master"] == "extrapolation"
+    assert record["status"] == "done" and record["master"] == "predicted-explicit"
     assert record["vendor_pantographs"]["1"]["map"] == VENDOR_MAP
     assert record["scenario"]["pantograph"][0]["map"] == VENDOR_MAP
     assert record["fmu_parameters"]["pantographs"] == [{"k_contact": 50.0}]
