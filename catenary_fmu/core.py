@@ -17,7 +17,13 @@ import numpy as np
 from .catenary import MeshOptions
 from .dynamics import CatenaryDynamics, DynamicsOptions
 from .line import LineDefinitionError, load_line
+from .modal import ModalCatenaryDynamics
 from .statics import form_find
+
+
+MODELS = ("full", "modal")
+# the modal fast path's cut-off: the convergence table in docs/fast_catenary.md
+MODAL_CUTOFF_HZ = 80.0
 
 
 class CatenaryConfigError(ValueError):
@@ -33,6 +39,10 @@ class CatenaryConfig:
     element_length_m: float = 0.5
     time_step_s: float = 1e-3
     rho_inf: float = 1.0
+    # "full": every finite-element DOF (the reference); "modal": the modes of the taut catenary
+    # below modal_cutoff_hz (modal.py, the fast path; docs/fast_catenary.md)
+    model: str = "full"
+    modal_cutoff_hz: float = MODAL_CUTOFF_HZ
 
     @classmethod
     def from_mapping(cls, config: Mapping[str, Any]) -> "CatenaryConfig":
@@ -43,6 +53,11 @@ class CatenaryConfig:
             if key not in known:
                 problems.append(f"{key}: unknown catenary setting (expected one of "
                                 f"{', '.join(known)})")
+                continue
+            if key == "model":
+                if value not in MODELS:
+                    problems.append(f"model: expected one of {', '.join(MODELS)}, got {value!r}")
+                values[key] = value
                 continue
             if key == "line":
                 if not isinstance(value, str) or not value:
@@ -61,7 +76,7 @@ class CatenaryConfig:
             if values.get(key, 0.0) < 0:
                 problems.append(f"{key}: expected a tension >= 0 N (0 keeps the line's), got "
                                 f"{values[key]!r}")
-        for key in ("element_length_m", "time_step_s"):
+        for key in ("element_length_m", "time_step_s", "modal_cutoff_hz"):
             if key in values and not values[key] > 0:
                 problems.append(f"{key}: expected a positive value, got {values[key]!r}")
         if "rho_inf" in values and not 0 <= values["rho_inf"] <= 1:
@@ -81,8 +96,11 @@ def create_catenary(config: Mapping[str, Any] | CatenaryConfig) -> CatenaryDynam
     except LineDefinitionError as exc:
         raise CatenaryConfigError(str(exc)) from None
     statics = form_find(line, MeshOptions(element_length_m=cfg.element_length_m, dim=2))
-    dyn = CatenaryDynamics.from_statics(
-        statics, DynamicsOptions(time_step_s=cfg.time_step_s, rho_inf=cfg.rho_inf))
+    options = DynamicsOptions(time_step_s=cfg.time_step_s, rho_inf=cfg.rho_inf)
+    if cfg.model == "modal":
+        dyn = ModalCatenaryDynamics.from_statics(statics, options, cutoff_hz=cfg.modal_cutoff_hz)
+    else:
+        dyn = CatenaryDynamics.from_statics(statics, options)
     dyn.info = {
         "line": line.name,
         "origin": line.origin,
@@ -96,6 +114,10 @@ def create_catenary(config: Mapping[str, Any] | CatenaryConfig) -> CatenaryDynam
         "contact_wire_height_m": line.contact_wire_height_m,
         "config": {f.name: getattr(cfg, f.name) for f in fields(cfg)},
     }
+    if cfg.model == "modal":
+        dyn.info["modal"] = {"modes": dyn.n_modes, "cutoff_hz": dyn.cutoff_hz,
+                             "fe_dofs": dyn.n_fe_dofs, "mode_setup_s": dyn.setup_time_s,
+                             "mode_source": dyn.mode_source}
     return dyn
 
 

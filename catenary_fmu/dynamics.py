@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import bisect
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.sparse as sp
@@ -80,13 +80,22 @@ class DynamicSetup:
 
 @dataclass(frozen=True)
 class CatenaryState:
-    """A deep copy of the dynamic state (reduced displacement, velocity, acceleration vectors)."""
+    """A deep copy of the dynamic state (reduced displacement, velocity, acceleration vectors).
+    `load_x` / `load_f`: the loads' positions and forces at the end of the last step, for a
+    model whose outputs depend on them (the modal one's static correction); empty otherwise."""
 
     time: float
     u: np.ndarray
     v: np.ndarray
     a: np.ndarray
     slack: np.ndarray
+    load_x: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    load_f: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    def copy(self) -> "CatenaryState":
+        return CatenaryState(time=self.time, u=self.u.copy(), v=self.v.copy(), a=self.a.copy(),
+                             slack=self.slack.copy(), load_x=np.array(self.load_x, float),
+                             load_f=np.array(self.load_f, float))
 
 
 @dataclass(frozen=True)
@@ -305,16 +314,13 @@ class CatenaryDynamics:
         self._last = (np.atleast_1d(np.asarray(x, float)), np.atleast_1d(np.asarray(f, float)))
 
     def get_state(self) -> CatenaryState:
-        st = self._require()
-        return CatenaryState(time=st.time, u=st.u.copy(), v=st.v.copy(), a=st.a.copy(),
-                             slack=st.slack.copy())
+        return self._require().copy()
 
     def set_state(self, state: CatenaryState) -> None:
         if state.u.shape != (self.n_dofs,):
             raise DynamicsError(f"state of {state.u.shape} DOFs does not fit this model "
                                 f"({self.n_dofs} DOFs)")
-        self._state = CatenaryState(time=state.time, u=state.u.copy(), v=state.v.copy(),
-                                    a=state.a.copy(), slack=state.slack.copy())
+        self._state = state.copy()
 
     def _require(self) -> CatenaryState:
         if self._state is None:
@@ -452,10 +458,10 @@ class CatenaryDynamics:
         slack = self._slack_after(pred, f1)
         x1, dt = pred._parts[5], pred.dt
         if not force and not np.array_equal(slack, st.slack):
-            self._state = CatenaryState(time=st.time, u=st.u, v=st.v, a=st.a, slack=slack)
+            self._state = replace(st, slack=slack)
             return False
         u1, v1, a1, _ = self._end_state(pred, f1)
-        self._state = CatenaryState(time=st.time + dt, u=u1, v=v1, a=a1, slack=slack)
+        self._state = self._next_state(st, dt, u1, v1, a1, slack, x1, f1)
         self._last = (x1, f1)
         return True
 
@@ -467,13 +473,16 @@ class CatenaryDynamics:
         slack = self._slack_after(pred, np.atleast_1d(np.asarray(f1, float)))
         if np.array_equal(slack, st.slack):
             return True
-        self._state = CatenaryState(time=st.time, u=st.u, v=st.v, a=st.a, slack=slack)
+        self._state = replace(st, slack=slack)
         return False
 
     def _slack_after(self, pred: Prediction, f1: np.ndarray) -> np.ndarray:
         """Which droppers a step with end forces f1 leaves slack."""
         bt_free, bt_Za = pred._parts[6], pred._parts[7]
         return self.N0 + self.k_d * (bt_free + bt_Za @ f1) < 0.0
+
+    def _next_state(self, st, dt, u1, v1, a1, slack, x1, f1) -> CatenaryState:
+        return CatenaryState(time=st.time + dt, u=u1, v=v1, a=a1, slack=slack)
 
     def _end_state(self, pred: Prediction, f1: np.ndarray):
         _, u_hat, v_hat, a0, Za = pred._parts[:5]

@@ -1,0 +1,503 @@
+"""The catenary dynamics in modal coordinates: the fast path of `CatenaryDynamics` (issue 12).
+
+The full model (dynamics.py) integrates M u'' + C u' + K u = F_ext + (slack-dropper terms) with
+the generalised-alpha method on every finite-element DOF. Its all-taut part is linear with
+Rayleigh damping C = alpha M + beta K, so the mass-normalised eigenmodes Phi of (K, M),
+Phi^T M Phi = I, Phi^T K Phi = diag(omega^2), decouple it exactly:
+
+    eta_i'' + (alpha + beta omega_i^2) eta_i' + omega_i^2 eta_i = phi_i^T F_ext + (slack terms)
+
+with u = Phi eta (Facchinetti, Gasparetto & Bruni, Veh. Syst. Dyn. 51(4), 2013, for a
+hardware-in-the-loop catenary). The same generalised-alpha step applied mode by mode is the full
+model's step written in another basis: with every mode kept the two give the same numbers to
+round-off (tests/test_fast_catenary.py checks this). The fast path keeps only the modes below a
+cut-off frequency `cutoff_hz` (its one parameter, chosen by convergence: docs/fast_catenary.md),
+so a step costs O(modes) vector operations instead of a banded solve of every DOF.
+
+Dropper slackening stays exact in form: a slack dropper removes N0_d + k_d b_d.u along b_d, in
+modal coordinates along bm_d = Phi^T b_d, applied as a low-rank (Woodbury) correction of the
+diagonal step matrix, as the full model does with its banded factor. The contact wire's height
+and velocity at x are the mode shapes interpolated at x with the elements' cubic Hermite
+functions (the full model's own interpolation).
+
+Modes: shift-invert Lanczos (scipy eigsh) over successive slices of the spectrum up to the
+cut-off, each slice accepting only the eigenvalues it has provably all of (the k nearest to its
+shift), cached on disk keyed by a hash of K, M and the cut-off (only the mode-shape rows the
+model reads: contact-wire DOFs, steady arms, dropper ends).
+
+Same protocol as `CatenaryDynamics` (initialize, predict, commit, refine, step, wire_height,
+wire_velocity, support_uplift, get_state / set_state); the state's u, v, a are modal coordinates.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import math
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import scipy.linalg
+import scipy.sparse as sp
+import scipy.sparse.linalg as sla
+
+from .dynamics import (BandedCholesky, CatenaryDynamics, CatenaryState, DynamicsError,
+                       DynamicsOptions, DynamicSetup, Prediction)
+
+log = logging.getLogger(__name__)
+
+CACHE_VERSION = 2  # bump when what is cached or how it is computed changes
+DENSE_MAX_DOFS = 2500  # up to this size the dense generalised eigensolver is the faster one
+SLICE_MODES = 160  # eigenpairs per shift-invert slice: only the eigensolver's speed depends on it
+
+
+def cache_dir() -> Path | None:
+    """Where computed modes are kept: $OCL_COSIM_CACHE/modes, else ~/.cache/ocl-cosim/modes;
+    OCL_COSIM_CACHE=off disables the cache."""
+    root = os.environ.get("OCL_COSIM_CACHE")
+    if root is not None and root.strip().lower() in ("off", "0", "none", ""):
+        return None
+    base = Path(root) if root else Path.home() / ".cache" / "ocl-cosim"
+    return base / "modes"
+
+
+def _matrix_digest(h, A: sp.spmatrix) -> None:
+    A = sp.csr_matrix(A)
+    A.sort_indices()
+    for arr in (np.asarray(A.shape), A.indptr, A.indices, A.data):
+        h.update(np.ascontiguousarray(arr).tobytes())
+
+
+def eigenmodes(K: sp.spmatrix, M: sp.spmatrix, omega2_max: float,
+               slice_modes: int = SLICE_MODES) -> tuple[np.ndarray, np.ndarray]:
+    """(omega^2 ascending, Phi mass-normalised) of every mode of K phi = omega^2 M phi with
+    omega^2 <= omega2_max. K must be positive definite (a held structure).
+
+    Spectrum slicing: shift-invert Lanczos at a shift s returns the k eigenvalues nearest s, so
+    it has all of them in [s - r, s + r] (r: the distance of the farthest). Slices start at 0 and
+    move up; a slice whose interval leaves a gap above the part already covered is retried
+    with a nearer shift; each slice hands over at the middle of a gap between two of its
+    eigenvalues, so that no eigenvalue is taken twice or missed."""
+    K, M = sp.csc_matrix(K), sp.csc_matrix(M)
+    n = K.shape[0]
+    if n <= DENSE_MAX_DOFS:  # small models: LAPACK on the dense pencil, every mode if asked
+        lam, Phi = scipy.linalg.eigh(K.toarray(), M.toarray(), subset_by_value=(-np.inf,
+                                                                               omega2_max))
+        if lam.size and lam[0] <= 0:
+            raise DynamicsError("the catenary has a mode of zero or negative stiffness: some "
+                                "part of it is not held")
+        return lam, Phi
+    k = int(min(slice_modes, n - 2))
+    lams, vecs = [], []
+    covered = 0.0  # every eigenvalue <= covered is in lams
+    shift, step = 0.0, None
+    while covered < omega2_max:
+        kk = min(k, n - 2)
+        w, V = sla.eigsh(K, k=kk, M=M, sigma=shift, which="LM")
+        order = np.argsort(w)
+        w, V = w[order], V[:, order]
+        r = float(np.max(np.abs(w - shift)))
+        lo, hi = shift - r, shift + r
+        if lo > covered and covered > 0.0:  # a gap between the slices: move the shift down
+            step = 0.5 * (shift - covered)
+            shift = covered + step
+            continue
+        inside = np.nonzero(w < hi)[0]  # strictly inside the complete interval (hi excluded)
+        top = w[inside]
+        if top.size >= 2:
+            cut = 0.5 * (top[-1] + top[-2])  # hand over in a gap, not at an eigenvalue
+        else:
+            cut = hi
+        if cut >= omega2_max:
+            cut = omega2_max
+        take = (w > covered) & (w <= cut) if covered > 0.0 else (w <= cut)
+        lams.append(w[take])
+        vecs.append(V[:, take])
+        covered = cut
+        if len(w) < k:  # asked for all there are
+            break
+        # next shift: so that its interval (about as wide as this one) starts just below `cut`
+        half = 0.5 * (w[-1] - w[0])
+        shift = cut + 0.9 * half
+    lam = np.concatenate(lams)
+    Phi = np.concatenate(vecs, axis=1)
+    order = np.argsort(lam)
+    lam, Phi = lam[order], Phi[:, order]
+    if lam.size and lam[0] <= 0:
+        raise DynamicsError("the catenary has a mode of zero or negative stiffness: some part "
+                            "of it is not held")
+    # eigsh returns M-orthonormal vectors per slice; normalise again for the other slices
+    norms = np.sqrt(np.einsum("ij,ij->j", Phi, M @ Phi))
+    return lam, Phi / norms
+
+
+@dataclass
+class _ModalOperator:
+    """What depends on the step length dt, per mode: the diagonal step matrix and the
+    coefficients of the predictors and the right-hand side."""
+
+    dt: float
+    s_inv: np.ndarray  # 1 / (c_m + c_k omega^2)
+    Z: np.ndarray  # S^-1 Bm, (m, D)
+    BtZ: np.ndarray  # Bm^T S^-1 Bm, (D, D)
+    d_slack: np.ndarray  # (1 - a_f) beta dt^2 k_d: the Woodbury weights
+    # S^-1 [- a_m a - C v_c - K u_c] = pu * u + pv * v + pa * a
+    pu: np.ndarray
+    pv: np.ndarray
+    pa: np.ndarray
+
+
+class ModalCatenaryDynamics(CatenaryDynamics):
+    """`CatenaryDynamics` with the modes of (K, M) below `cutoff_hz` as its coordinates."""
+
+    def __init__(self, setup: DynamicSetup, options: DynamicsOptions = DynamicsOptions(),
+                 cutoff_hz: float = 80.0, use_cache: bool = True):
+        super().__init__(setup, options)
+        if not (cutoff_hz > 0 and math.isfinite(cutoff_hz)):
+            raise DynamicsError(f"cutoff_hz: expected a positive frequency, got {cutoff_hz!r}")
+        self.cutoff_hz = float(cutoff_hz)
+        n = self.free.size
+        # the rows of Phi the model reads: contact-wire element DOFs, steady arms, dropper ends
+        rows = [self._cw_red.ravel(), self._support_red, self._b_idx.ravel()]
+        rows = np.unique(np.concatenate([r[r >= 0] for r in rows]))
+        t0 = time.perf_counter()
+        omega2, Phi_rows, source = self._modes(rows, use_cache)
+        self.mode_time_s = time.perf_counter() - t0
+        self.mode_source = source
+        self.omega2 = omega2
+        m = omega2.size
+        self.n_modes = m
+        # Phi rows addressed by reduced DOF: row n (the extra zero row) stands for a fixed DOF
+        where = np.full(n + 1, -1)
+        where[rows] = np.arange(rows.size)
+        ext = np.vstack([Phi_rows, np.zeros((1, m))])
+        where[where < 0] = rows.size
+        self._where = where  # reduced DOF (or -1 -> n) -> row of ext
+        self._Phi = ext
+        self._cw_rows = where[np.where(self._cw_red >= 0, self._cw_red, n)]  # (E, 4)
+        self._sup_Phi = ext[where[np.where(self._support_red >= 0, self._support_red, n)]]
+        # droppers in modal coordinates: bm_d = Phi^T b_d, kept as (D, m) rows and (m, D)
+        b_rows = where[np.where(self._b_idx >= 0, self._b_idx, n)]
+        self.BmT = np.ascontiguousarray(np.einsum("dj,djm->dm", self._b_val, ext[b_rows]))
+        self.Bm = np.ascontiguousarray(self.BmT.T)
+        self._mops: dict[float, _ModalOperator] = {}
+        t1 = time.perf_counter()
+        self._residual_flexibility()
+        self.residual_time_s = time.perf_counter() - t1
+        self.setup_time_s = time.perf_counter() - t0
+
+    @classmethod
+    def from_statics(cls, statics, options: DynamicsOptions = DynamicsOptions(),
+                     cutoff_hz: float = 80.0, use_cache: bool = True):
+        m = statics.model
+        from .catenary import CW
+        setup = DynamicSetup(structure=statics.structure, q=statics.q, L0=statics.L0,
+                             alpha_per_s=statics.line.damping.alpha_per_s,
+                             beta_s=statics.line.damping.beta_s, load_wire=CW, node_x=m.x,
+                             support_dofs=m.dof(CW, m.support_index, m.z))
+        return cls(setup, options, cutoff_hz=cutoff_hz, use_cache=use_cache)
+
+    # --- modes ---------------------------------------------------------------------------------
+    def _modes(self, rows: np.ndarray, use_cache: bool):
+        omega2_max = (2 * math.pi * self.cutoff_hz) ** 2
+        h = hashlib.sha256()
+        h.update(f"ocl-cosim modes v{CACHE_VERSION} cutoff {self.cutoff_hz!r}".encode())
+        _matrix_digest(h, self.K)
+        _matrix_digest(h, self.M)
+        h.update(rows.tobytes())
+        key = h.hexdigest()[:32]
+        folder = cache_dir() if use_cache else None
+        path = folder / f"{key}.npz" if folder is not None else None
+        if path is not None and path.is_file():
+            try:
+                with np.load(path, allow_pickle=False) as z:
+                    if np.array_equal(z["rows"], rows):
+                        return z["omega2"].copy(), z["phi_rows"].copy(), f"cache {path}"
+            except (OSError, ValueError, KeyError) as exc:
+                log.warning("ignoring unreadable mode cache %s (%s)", path, exc)
+        omega2, Phi = eigenmodes(self.K, self.M, omega2_max)
+        omega2, Phi = self._augment(omega2, Phi)
+        phi_rows = np.ascontiguousarray(Phi[rows])
+        if path is not None:
+            try:
+                folder.mkdir(parents=True, exist_ok=True)
+                tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
+                np.savez(tmp, omega2=omega2, phi_rows=phi_rows, rows=rows)
+                os.replace(tmp, path)
+            except OSError as exc:  # a read-only or full disk: compute again next time
+                log.warning("could not write the mode cache %s (%s)", path, exc)
+        return omega2, phi_rows, "computed"
+
+    def _residual_flexibility(self) -> None:
+        """The static correction of the truncated modes for the moving loads (Dickens & al.'s
+        modal truncation augmentation in its quasi-static form): the modes left out respond to a
+        load far below their frequencies, i.e. statically, with the residual flexibility
+        R = K^-1 - Phi diag(omega^-2) Phi^T. Kept for loads on the contact wire, read at the
+        same element (the wire under a load), at the dropper elongations and at the steady
+        arms; R is local (it is made of short waves), so loads in different elements do not see
+        each other's residual (docs/fast_catenary.md measures how small that is)."""
+        n = self.free.size
+        cw = np.unique(self._cw_red[self._cw_red >= 0])  # contact-wire DOFs loads act on
+        cpos = np.full(n + 1, cw.size)  # reduced DOF -> position in cw (fixed -> the zero row)
+        cpos[cw] = np.arange(cw.size)
+        E = self._cw_red.shape[0]
+        R_el = np.zeros((E, 4, 4))
+        Rb = np.zeros((cw.size + 1, self.k_d.size))
+        Rs = np.zeros((cw.size + 1, self._support_red.size))
+        lu = BandedCholesky(self.K)
+        cw_red = self._cw_red
+        el_cols = cpos[np.where(cw_red >= 0, cw_red, n)]  # (E, 4) column positions
+        sup = np.where(self._support_red >= 0, self._support_red, 0)
+        sup_ok = self._support_red >= 0
+        chunk = 512
+        for c0 in range(0, cw.size, chunk):
+            cols = cw[c0:c0 + chunk]
+            rhs = np.zeros((n, cols.size), order="F")
+            rhs[cols, np.arange(cols.size)] = 1.0
+            X = lu.solve(rhs)  # K^-1 columns at these contact-wire DOFs
+            X = np.vstack([X, np.zeros((1, cols.size))])  # row n: a fixed DOF
+            Rb[c0:c0 + cols.size] = np.einsum("dk,dkj->jd", self._b_val,
+                                              X[np.where(self._b_idx >= 0, self._b_idx, n)])
+            Rs[c0:c0 + cols.size] = (X[sup] * sup_ok[:, None]).T
+            for b in range(4):  # element blocks whose column b falls in this chunk
+                j = el_cols[:, b]
+                hit = (j >= c0) & (j < c0 + cols.size)
+                rows = np.where(cw_red[hit] >= 0, cw_red[hit], n)  # (h, 4)
+                R_el[hit, :, b] = X[rows, (j[hit] - c0)[:, None]]
+        # minus what the kept modes already give statically
+        inv = 1.0 / self.omega2
+        P_cw = self._Phi[self._where[np.concatenate([cw, [n]])]]  # (C + 1, m)
+        P_el = self._Phi[self._cw_rows]  # (E, 4, m)
+        R_el -= np.einsum("eam,ebm->eab", P_el * inv, P_el)
+        Rb -= (P_cw * inv) @ self.Bm
+        Rs -= (P_cw * inv) @ self._sup_Phi.T
+        Rb[-1] = 0.0
+        Rs[-1] = 0.0
+        self._R_el, self._Rb, self._Rs, self._el_cols = R_el, Rb, Rs, el_cols
+
+    def _residual_at(self, x, f=None):
+        """At load points x: (R (P, P) among them, dropper elongations per unit load (D, P),
+        steady-arm uplift per unit load (S, P))."""
+        e, coef = self._locate(x)
+        blocks = self._R_el[e]  # (P, 4, 4)
+        same = e[:, None] == e[None, :]
+        R = np.einsum("pa,pab,qb->pq", coef, blocks, coef) * same
+        cols = self._el_cols[e]  # (P, 4)
+        Rb = np.einsum("pa,pad->dp", coef, self._Rb[cols])
+        Rs = np.einsum("pa,pas->sp", coef, self._Rs[cols])
+        return R, Rb, Rs
+
+    def _augment(self, omega2, Phi):
+        """The modes plus the droppers' static release shapes (modal truncation augmentation):
+        a slack dropper lets the contact wire move apart from the messenger, a local shape the
+        taut modes below the cut-off cannot make (in them every dropper is a nearly rigid link).
+        The static responses K^-1 b_d to each dropper's force pair, made M-orthogonal to the
+        modes (then also K-orthogonal, the modes being exact), are diagonalised among
+        themselves (Rayleigh-Ritz): D more coordinates that keep the system diagonal, and a
+        dropper's release is represented exactly in statics."""
+        D = self.k_d.size
+        if D == 0 or omega2.size >= self.free.size:
+            return omega2, Phi
+        Psi = BandedCholesky(self.K).solve(np.asfortranarray(self.B.toarray()))
+        Psi -= Phi @ (Phi.T @ (self.M @ Psi))
+        Psi -= Phi @ (Phi.T @ (self.M @ Psi))  # twice: orthogonal to round-off
+        Kp = Psi.T @ (self.K @ Psi)
+        Mp = Psi.T @ (self.M @ Psi)
+        w, X = scipy.linalg.eigh(0.5 * (Kp + Kp.T), 0.5 * (Mp + Mp.T))
+        V = Psi @ X
+        omega2 = np.concatenate([omega2, w])
+        Phi = np.concatenate([Phi, V], axis=1)
+        order = np.argsort(omega2)
+        return omega2[order], Phi[:, order]
+
+    # --- set-up --------------------------------------------------------------------------------
+    @property
+    def n_dofs(self) -> int:
+        """Size of the state vectors (the number of modes)."""
+        return self.omega2.size
+
+    @property
+    def n_fe_dofs(self) -> int:
+        return self.free.size
+
+    def operator(self, dt: float) -> _ModalOperator:
+        key = round(dt, 15)
+        op = self._mops.get(key)
+        if op is None:
+            am, af, g, b = self.am, self.af, self.gamma, self.nb
+            w2 = self.omega2
+            c = self.alpha + self.beta * w2  # modal damping (Rayleigh)
+            s_inv = 1.0 / ((1 - am) + (1 - af) * g * dt * c + (1 - af) * b * dt * dt * w2)
+            Z = self.Bm * s_inv[:, None]
+            # -a_m a - c v_c - w2 u_c with u_c = u + (1-af) dt v + (1-af) dt^2 (1/2 - b) a,
+            # v_c = v + (1-af) dt (1-g) a
+            pu = -w2 * s_inv
+            pv = -(c + w2 * (1 - af) * dt) * s_inv
+            pa = -(am + c * (1 - af) * dt * (1 - g) + w2 * (1 - af) * dt * dt * (0.5 - b)) * s_inv
+            op = _ModalOperator(dt=dt, s_inv=s_inv, Z=Z, BtZ=self.BmT @ Z,
+                                d_slack=(1 - af) * b * dt * dt * self.k_d, pu=pu, pv=pv, pa=pa)
+            self._mops[key] = op
+        return op
+
+    def _phi_at(self, x) -> tuple[np.ndarray, np.ndarray]:
+        """(phi (P, m): the mode shapes' contact-wire heights at x, static heights (P,))."""
+        e, coef = self._locate(x)
+        phi = np.einsum("pa,pam->pm", coef, self._Phi[self._cw_rows[e]])
+        static = np.einsum("pa,pa->p", coef, self.setup.q[self._cw_full[e]])
+        return phi, static
+
+    def load_vector(self, x, f) -> np.ndarray:
+        """Vertical point forces f at x on the contact wire as modal forces Phi^T F."""
+        phi, _ = self._phi_at(x)
+        return np.asarray(f, float) @ phi
+
+    # --- droppers in modal coordinates (used by the inherited Woodbury helpers) ----------------
+    def _bt(self, y: np.ndarray, idx=None) -> np.ndarray:
+        B = self.BmT if idx is None else self.BmT[idx]
+        return B @ y
+
+    def _b(self, idx, weights: np.ndarray) -> np.ndarray:
+        return self.Bm[:, idx] @ weights
+
+    # --- state ---------------------------------------------------------------------------------
+    def initialize(self, x=(), f=()) -> None:
+        """Static equilibrium of the modal model under forces f at x, droppers slackened where
+        the load compresses them (the same active-set iteration as the full model)."""
+        m = self.n_dofs
+        x = np.atleast_1d(np.asarray(x, float))
+        f = np.atleast_1d(np.asarray(f, float))
+        F = self.load_vector(x, f) if x.size else np.zeros(m)
+        res = self._residual_at(x)[1] @ f if x.size else 0.0  # residual dropper elongations
+        inv = 1.0 / self.omega2
+        Zk = self.Bm * inv[:, None]
+        BtZ = self.BmT @ Zk
+        slack = np.zeros(self.k_d.size, bool)
+        for _ in range(self.options.max_active_set_iterations):
+            idx = np.nonzero(slack)[0]
+            y = inv * (F + self._b(idx, self.N0[idx]))
+            u = self._woodbury(y, Zk, BtZ, self.k_d, slack)
+            new = self.N0 + self.k_d * (self._bt(u) + res) < 0.0
+            if np.array_equal(new, slack):
+                break
+            slack = new
+        zeros = np.zeros(m)
+        self._state = CatenaryState(time=0.0, u=u, v=zeros.copy(), a=zeros.copy(), slack=slack,
+                                    load_x=x.copy(), load_f=f.copy())
+        self._last = (x, f)
+        self._base = None
+
+    def _next_state(self, st, dt, u1, v1, a1, slack, x1, f1) -> CatenaryState:
+        return CatenaryState(time=st.time + dt, u=u1, v=v1, a=a1, slack=slack, load_x=x1,
+                             load_f=f1)
+
+    # --- outputs -------------------------------------------------------------------------------
+    def wire_height(self, x) -> np.ndarray:
+        """Contact-wire height at x: modes, plus the static correction of the loads of the last
+        step where x lies in a loaded element."""
+        st = self._require()
+        x = np.atleast_1d(np.asarray(x, float))
+        phi, static = self._phi_at(x)
+        out = static + phi @ st.u
+        if st.load_x.size and np.any(st.load_f):
+            e, coef = self._locate(x)
+            el, cl = self._locate(st.load_x)
+            same = e[:, None] == el[None, :]
+            if same.any():
+                R = np.einsum("pa,pab,qb->pq", coef, self._R_el[e], cl) * same
+                out = out + R @ st.load_f
+        return out
+
+    def wire_velocity(self, x) -> np.ndarray:
+        """Vertical velocity of the contact wire at x: the modes' (the static correction's rate
+        is left out: it does not enter the pantograph's force, seed Eq. 11 has no contact
+        damping)."""
+        phi, _ = self._phi_at(x)
+        return phi @ self._require().v
+
+    def support_uplift(self) -> np.ndarray:
+        st = self._require()
+        out = self._sup_Phi @ st.u
+        if st.load_x.size and np.any(st.load_f):
+            out = out + self._residual_at(st.load_x)[2] @ st.load_f
+        return out
+
+    def dropper_forces(self) -> np.ndarray:
+        st = self._require()
+        bt = self._bt(st.u)
+        if st.load_x.size:
+            bt = bt + self._residual_at(st.load_x)[1] @ st.load_f
+        return np.where(st.slack, 0.0, self.N0 + self.k_d * bt)
+
+    def displacement(self) -> np.ndarray:
+        """Not available: the modal model keeps only the mode-shape rows it reads."""
+        raise DynamicsError("the modal catenary keeps mode shapes only at the contact wire, the "
+                            "steady arms and the dropper ends")
+
+    # --- stepping ------------------------------------------------------------------------------
+    def predict(self, dt: float, x1, f0, x0=None, loaded=None) -> Prediction:
+        if not (dt > 0 and math.isfinite(dt)):
+            raise DynamicsError(f"step: expected a positive step length, got {dt!r}")
+        st = self._require()
+        x1 = np.atleast_1d(np.asarray(x1, float))
+        f0 = np.atleast_1d(np.asarray(f0, float))
+        x0 = self._last[0] if x0 is None else np.atleast_1d(np.asarray(x0, float))
+        if x0.shape != x1.shape:
+            x0 = x1
+        op = self.operator(dt)
+        g, b = self.gamma, self.nb
+        loaded = np.ones(x1.size, bool) if loaded is None else np.asarray(loaded, bool)
+        u_hat, v_hat, u_c, a0, Za, phi1, static1 = self._base_solve(st, op, dt, x0, x1, f0,
+                                                                    loaded)
+        slack = st.slack
+        if slack.any():
+            idx = np.nonzero(slack)[0]
+            Y = np.empty((a0.size, 1 + Za.shape[1]))
+            Y[:, 0] = a0 + op.Z[:, idx] @ (self.N0[idx] + self.k_d[idx] * (self.BmT[idx] @ u_c))
+            Y[:, 1:] = Za
+            Y = self._woodbury(Y, op.Z, op.BtZ, op.d_slack, slack)
+            a0, Za = Y[:, 0], Y[:, 1:]
+        bdt2 = b * dt * dt
+        u_free = u_hat + bdt2 * a0
+        v_free = v_hat + (g * dt) * a0
+        # dropper elongations at the step end, affine in f1: one product for all columns
+        cols = np.empty((a0.size, 1 + Za.shape[1]))
+        cols[:, 0] = u_free
+        cols[:, 1:] = Za
+        bt = self.BmT @ cols
+        phiZa = phi1 @ Za
+        # the static correction of the end loads (quasi-static: the end forces only)
+        R, Rb, _ = self._residual_at(x1)
+        R = R * loaded
+        Rb = Rb * loaded
+        return Prediction(dt=dt, x1=x1, w_free=static1 + phi1 @ u_free, v_free=phi1 @ v_free,
+                          G=bdt2 * phiZa + R, H=(g * dt) * phiZa,
+                          _parts=(st, u_hat, v_hat, a0, Za, x1, bt[:, 0],
+                                  bdt2 * bt[:, 1:] + Rb))
+
+    def _base_solve(self, st, op, dt, x0, x1, f0, loaded):
+        """The slack-independent part of a step (cached for the active-set iterations)."""
+        key = (dt, x0.tobytes(), x1.tobytes(), f0.tobytes(), loaded.tobytes())
+        cached = self._base
+        if cached is not None and cached[1] == key and (
+                cached[0] is st or (np.array_equal(cached[0].u, st.u)
+                                    and np.array_equal(cached[0].v, st.v)
+                                    and np.array_equal(cached[0].a, st.a))):
+            return cached[2]
+        af, g, b = self.af, self.gamma, self.nb
+        u, v, a = st.u, st.v, st.a
+        u_hat = u + dt * v + (dt * dt * (0.5 - b)) * a
+        v_hat = v + (dt * (1 - g)) * a
+        u_c = u + ((1 - af) * dt) * v + ((1 - af) * dt * dt * (0.5 - b)) * a
+        a0 = op.pu * u + op.pv * v + op.pa * a
+        if af != 0.0:
+            phi0, _ = self._phi_at(x0)
+            a0 += op.s_inv * (af * (f0 @ phi0))
+        phi1, static1 = self._phi_at(x1)
+        Za = np.zeros((a0.size, x1.size))
+        Za[:, loaded] = (op.s_inv * (1.0 - af))[:, None] * phi1[loaded].T
+        out = (u_hat, v_hat, u_c, a0, Za, phi1, static1)
+        self._base = (st, key, out)
+        return out
