@@ -72,7 +72,8 @@ def _matrix_digest(h, A: sp.spmatrix) -> None:
 
 
 def eigenmodes(K: sp.spmatrix, M: sp.spmatrix, omega2_max: float,
-               slice_modes: int = SLICE_MODES) -> tuple[np.ndarray, np.ndarray]:
+               slice_modes: int = SLICE_MODES,
+               dense_max_dofs: int = DENSE_MAX_DOFS) -> tuple[np.ndarray, np.ndarray]:
     """(omega^2 ascending, Phi mass-normalised) of every mode of K phi = omega^2 M phi with
     omega^2 <= omega2_max. K must be positive definite (a held structure).
 
@@ -83,7 +84,7 @@ def eigenmodes(K: sp.spmatrix, M: sp.spmatrix, omega2_max: float,
     eigenvalues, so that no eigenvalue is taken twice or missed."""
     K, M = sp.csc_matrix(K), sp.csc_matrix(M)
     n = K.shape[0]
-    if n <= DENSE_MAX_DOFS:  # small models: LAPACK on the dense pencil, every mode if asked
+    if n <= dense_max_dofs:  # small models: LAPACK on the dense pencil, every mode if asked
         lam, Phi = scipy.linalg.eigh(K.toarray(), M.toarray(), subset_by_value=(-np.inf,
                                                                                omega2_max))
         if lam.size and lam[0] <= 0:
@@ -148,6 +149,28 @@ class _ModalOperator:
     pu: np.ndarray
     pv: np.ndarray
     pa: np.ndarray
+    s_inv_af: np.ndarray  # a_f S^-1: the start loads
+    s_inv_1af: np.ndarray  # (1 - a_f) S^-1: the end loads
+    # predictors u_hat = u + uh_v v + uh_a a, v_hat = v + vh_a a
+    uh_v: float
+    uh_a: float
+    vh_a: float
+
+
+@dataclass
+class _At:
+    """The loads' positions: element, Hermite coefficients, mode shapes there (P, m), static
+    heights, residual flexibilities (among the loads, to the droppers, to the steady arms), and
+    per step length the unit-load responses of the all-taut step."""
+
+    e: np.ndarray
+    coef: np.ndarray
+    phi: np.ndarray
+    static: np.ndarray
+    R: np.ndarray
+    Rb: np.ndarray
+    Rs: np.ndarray
+    per_dt: dict
 
 
 class ModalCatenaryDynamics(CatenaryDynamics):
@@ -184,6 +207,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         self.BmT = np.ascontiguousarray(np.einsum("dj,djm->dm", self._b_val, ext[b_rows]))
         self.Bm = np.ascontiguousarray(self.BmT.T)
         self._mops: dict[float, _ModalOperator] = {}
+        self._at_cache: dict[bytes, _At] = {}
         t1 = time.perf_counter()
         self._residual_flexibility()
         self.residual_time_s = time.perf_counter() - t1
@@ -278,17 +302,32 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         Rs[-1] = 0.0
         self._R_el, self._Rb, self._Rs, self._el_cols = R_el, Rb, Rs, el_cols
 
-    def _residual_at(self, x, f=None):
+    def _residual_at(self, x):
         """At load points x: (R (P, P) among them, dropper elongations per unit load (D, P),
         steady-arm uplift per unit load (S, P))."""
-        e, coef = self._locate(x)
-        blocks = self._R_el[e]  # (P, 4, 4)
+        at = self._at(x)
+        return at.R, at.Rb, at.Rs
+
+    def _at(self, x) -> "_At":
+        """Everything that depends on the load positions only, cached for the last few."""
+        x = np.atleast_1d(np.asarray(x, float))
+        key = x.tobytes()
+        hit = self._at_cache.get(key)
+        if hit is not None:
+            return hit
+        e, coef = self._locate_uncached(x)
+        phi = np.matmul(coef[:, None, :], self._Phi[self._cw_rows[e]])[:, 0, :]  # (P, m)
+        static = np.einsum("pa,pa->p", coef, self.setup.q[self._cw_full[e]])
         same = e[:, None] == e[None, :]
-        R = np.einsum("pa,pab,qb->pq", coef, blocks, coef) * same
+        R = np.einsum("pa,pab,qb->pq", coef, self._R_el[e], coef) * same
         cols = self._el_cols[e]  # (P, 4)
         Rb = np.einsum("pa,pad->dp", coef, self._Rb[cols])
         Rs = np.einsum("pa,pas->sp", coef, self._Rs[cols])
-        return R, Rb, Rs
+        out = _At(e=e, coef=coef, phi=phi, static=static, R=R, Rb=Rb, Rs=Rs, per_dt={})
+        if len(self._at_cache) > 8:
+            self._at_cache.clear()
+        self._at_cache[key] = out
+        return out
 
     def _augment(self, omega2, Phi):
         """The modes plus the droppers' static release shapes (modal truncation augmentation):
@@ -338,16 +377,16 @@ class ModalCatenaryDynamics(CatenaryDynamics):
             pv = -(c + w2 * (1 - af) * dt) * s_inv
             pa = -(am + c * (1 - af) * dt * (1 - g) + w2 * (1 - af) * dt * dt * (0.5 - b)) * s_inv
             op = _ModalOperator(dt=dt, s_inv=s_inv, Z=Z, BtZ=self.BmT @ Z,
-                                d_slack=(1 - af) * b * dt * dt * self.k_d, pu=pu, pv=pv, pa=pa)
+                                d_slack=(1 - af) * b * dt * dt * self.k_d, pu=pu, pv=pv, pa=pa,
+                                s_inv_af=af * s_inv, s_inv_1af=(1 - af) * s_inv,
+                                uh_v=dt, uh_a=dt * dt * (0.5 - b), vh_a=dt * (1 - g))
             self._mops[key] = op
         return op
 
     def _phi_at(self, x) -> tuple[np.ndarray, np.ndarray]:
         """(phi (P, m): the mode shapes' contact-wire heights at x, static heights (P,))."""
-        e, coef = self._locate(x)
-        phi = np.einsum("pa,pam->pm", coef, self._Phi[self._cw_rows[e]])
-        static = np.einsum("pa,pa->p", coef, self.setup.q[self._cw_full[e]])
-        return phi, static
+        at = self._at(x)
+        return at.phi, at.static
 
     def load_vector(self, x, f) -> np.ndarray:
         """Vertical point forces f at x on the contact wire as modal forces Phi^T F."""
@@ -448,37 +487,61 @@ class ModalCatenaryDynamics(CatenaryDynamics):
             x0 = x1
         op = self.operator(dt)
         g, b = self.gamma, self.nb
+        bdt2, gdt = b * dt * dt, g * dt
         loaded = np.ones(x1.size, bool) if loaded is None else np.asarray(loaded, bool)
-        u_hat, v_hat, u_c, a0, Za, phi1, static1 = self._base_solve(st, op, dt, x0, x1, f0,
-                                                                    loaded)
+        u_hat, v_hat, a0, at1, unit = self._base_solve(st, op, dt, x0, x1, f0, loaded)
+        phi1 = at1.phi
+        Za, phiZa, btZa = unit
         slack = st.slack
         if slack.any():
             idx = np.nonzero(slack)[0]
+            u_c = u_hat + self.af * (st.u - u_hat)  # (1 - a_f) u_hat + a_f u
             Y = np.empty((a0.size, 1 + Za.shape[1]))
             Y[:, 0] = a0 + op.Z[:, idx] @ (self.N0[idx] + self.k_d[idx] * (self.BmT[idx] @ u_c))
             Y[:, 1:] = Za
             Y = self._woodbury(Y, op.Z, op.BtZ, op.d_slack, slack)
             a0, Za = Y[:, 0], Y[:, 1:]
-        bdt2 = b * dt * dt
-        u_free = u_hat + bdt2 * a0
-        v_free = v_hat + (g * dt) * a0
-        # dropper elongations at the step end, affine in f1: one product for all columns
-        cols = np.empty((a0.size, 1 + Za.shape[1]))
-        cols[:, 0] = u_free
-        cols[:, 1:] = Za
-        bt = self.BmT @ cols
-        phiZa = phi1 @ Za
-        # the static correction of the end loads (quasi-static: the end forces only)
-        R, Rb, _ = self._residual_at(x1)
-        R = R * loaded
-        Rb = Rb * loaded
-        return Prediction(dt=dt, x1=x1, w_free=static1 + phi1 @ u_free, v_free=phi1 @ v_free,
-                          G=bdt2 * phiZa + R, H=(g * dt) * phiZa,
-                          _parts=(st, u_hat, v_hat, a0, Za, x1, bt[:, 0],
-                                  bdt2 * bt[:, 1:] + Rb))
+            u_free = u_hat + bdt2 * a0
+            cols = np.empty((a0.size, 1 + Za.shape[1]))
+            cols[:, 0] = u_free
+            cols[:, 1:] = Za
+            bt = self.BmT @ cols
+            bt_free, btZa = bt[:, 0], bdt2 * bt[:, 1:] + at1.Rb * loaded
+            phiZa = phi1 @ Za
+            G = bdt2 * phiZa + at1.R * loaded
+        else:
+            u_free = u_hat + bdt2 * a0
+            bt_free = self.BmT @ u_free
+            G = bdt2 * phiZa + at1.R * loaded
+        v_free = v_hat + gdt * a0
+        return Prediction(dt=dt, x1=x1, w_free=at1.static + phi1 @ u_free, v_free=phi1 @ v_free,
+                          G=G, H=gdt * phiZa,
+                          _parts=(st, u_hat, v_hat, a0, Za, x1, bt_free, btZa))
+
+    def commit(self, pred: Prediction, f1, force: bool = False) -> bool:
+        """As `CatenaryDynamics.commit` (one slack test instead of two)."""
+        st = pred._parts[0]
+        if st is not self._state:
+            raise DynamicsError("commit() of a prediction made from another state")
+        f1 = np.atleast_1d(np.asarray(f1, float))
+        _, u_hat, v_hat, a0, Za, x1, bt_free, btZa = pred._parts
+        slack = self.N0 + self.k_d * (bt_free + btZa @ f1) < 0.0
+        if not force and not np.array_equal(slack, st.slack):
+            self._state = CatenaryState(time=st.time, u=st.u, v=st.v, a=st.a, slack=slack,
+                                        load_x=st.load_x, load_f=st.load_f)
+            return False
+        dt = pred.dt
+        a1 = a0 + Za @ f1
+        self._state = CatenaryState(time=st.time + dt, u=u_hat + (self.nb * dt * dt) * a1,
+                                    v=v_hat + (self.gamma * dt) * a1, a=a1, slack=slack,
+                                    load_x=x1, load_f=f1)
+        self._last = (x1, f1)
+        return True
 
     def _base_solve(self, st, op, dt, x0, x1, f0, loaded):
-        """The slack-independent part of a step (cached for the active-set iterations)."""
+        """The slack-independent part of a step (cached for the active-set iterations): the
+        predictors, the all-taut acceleration under the start loads, and the responses to unit
+        end loads (these depend on the positions only: cached with them)."""
         key = (dt, x0.tobytes(), x1.tobytes(), f0.tobytes(), loaded.tobytes())
         cached = self._base
         if cached is not None and cached[1] == key and (
@@ -486,18 +549,24 @@ class ModalCatenaryDynamics(CatenaryDynamics):
                                     and np.array_equal(cached[0].v, st.v)
                                     and np.array_equal(cached[0].a, st.a))):
             return cached[2]
-        af, g, b = self.af, self.gamma, self.nb
         u, v, a = st.u, st.v, st.a
-        u_hat = u + dt * v + (dt * dt * (0.5 - b)) * a
-        v_hat = v + (dt * (1 - g)) * a
-        u_c = u + ((1 - af) * dt) * v + ((1 - af) * dt * dt * (0.5 - b)) * a
-        a0 = op.pu * u + op.pv * v + op.pa * a
-        if af != 0.0:
-            phi0, _ = self._phi_at(x0)
-            a0 += op.s_inv * (af * (f0 @ phi0))
-        phi1, static1 = self._phi_at(x1)
-        Za = np.zeros((a0.size, x1.size))
-        Za[:, loaded] = (op.s_inv * (1.0 - af))[:, None] * phi1[loaded].T
-        out = (u_hat, v_hat, u_c, a0, Za, phi1, static1)
+        u_hat = u + op.uh_v * v
+        u_hat += op.uh_a * a
+        v_hat = v + op.vh_a * a
+        a0 = op.pu * u
+        a0 += op.pv * v
+        a0 += op.pa * a
+        if self.af != 0.0 and np.any(f0):
+            a0 += op.s_inv_af * (f0 @ self._at(x0).phi)
+        at1 = self._at(x1)
+        lkey = (op.dt, loaded.tobytes())
+        unit = at1.per_dt.get(lkey)
+        if unit is None:
+            Za = np.zeros((a0.size, x1.size))
+            Za[:, loaded] = op.s_inv_1af[:, None] * at1.phi[loaded].T
+            btZa = self.nb * op.dt * op.dt * (self.BmT @ Za) + at1.Rb * loaded
+            unit = (Za, at1.phi @ Za, btZa)
+            at1.per_dt[lkey] = unit
+        out = (u_hat, v_hat, a0, at1, unit)
         self._base = (st, key, out)
         return out

@@ -33,3 +33,27 @@ DIM_AGREEMENT_M = 1e-4
 
 # The benchmark-type line's nominal dropper lengths come from another code (issue 2: within 1 cm).
 BENCHMARK_DROPPER_ABS_M = 1e-2
+
+# The modal catenary with every mode kept is the full model's generalised-alpha step in another
+# basis: the two agree to round-off (heights of metres, displacements of centimetres; 1e-9 m is
+# ~1e5 eps of the height and still nothing physical).
+MODAL_ALL_MODES_ABS_M = 1e-9
+
+# The fast path's acceptance (issue 12, PRODUCT.md): every EN 50367 statistic of the modal model
+# within 1 % (standard deviation), 1 N (mean, statistical and actual maxima and minima) and 1 mm
+# (support uplift) of the full model's.
+FAST_STD_REL = 1e-2
+FAST_FORCE_ABS_N = 1.0
+FAST_UPLIFT_ABS_MM = 1.0
+
+# The static start with the residual flexibility: the kept modes plus the static correction of
+# the loads reproduce K^-1 F at the load point; what is left is the residual block's round-off
+# and the droppers' slack state (none at the static start here); 1 um is far below both models'
+# discretisation.
+MODAL_STATIC_ABS_M = 1e-6
+
+# Eigenvalues of the catenary pencil (K, M) from two solvers (dense LAPACK, sliced shift-invert
+# Lanczos): each is backward stable relative to the pencil's norm, so the lowest eigenvalues
+# carry relative errors of ~1e-9 (measured 1.6e-9); 1e-7 still tells any missed or doubled mode
+# apart (neighbouring eigenvalues differ by per cents).
+EIGENVALUE_REL = 1e-7

@@ -1,0 +1,108 @@
+"""Full against modal catenary (issue 12): real-time factors in the direct driver, in one process.
+
+For each line (EN 50318:2002, 10 spans of 60 m, and the same design with 20 and 40 spans,
+benchmarks/lines/), the EN 50318 pantograph at 300 km/h from x = 30 m to 570 m (6.48 s simulated,
+1 ms steps, 1 m elements) runs with the full finite-element catenary and with the modal one;
+printed: set-up time (form-finding, factorisation; for the modal core the modes, computed or read
+from the cache, with how long that took), the coupled run's real-time factor (simulated / wall
+time, set-up excluded) of both and their ratio, and the catenary core's own cost per step
+(predict + commit + support uplift against a prescribed moving force, no pantograph), in
+microseconds and as a ratio. Pin BLAS to one thread for meaningful figures:
+
+    OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 python benchmarks/fast_catenary.py [--spans 10 20 40]
+        [--cutoff HZ] [--no-cache]
+"""
+
+import argparse
+import math
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from catenary_fmu.core import MODAL_CUTOFF_HZ, create_catenary
+from orchestrator.direct import DirectRun, DirectRunConfig, PantographSlot
+
+HERE = Path(__file__).resolve().parent
+
+
+def line_for(spans: int) -> str:
+    return "en50318-2002" if spans == 10 else str(HERE / "lines" / f"en50318-2002-{spans}-spans.toml")
+
+
+def coupled(line: str, extra: dict, speed_km_h: float) -> dict:
+    cfg = DirectRunConfig(catenary={"line": line, "element_length_m": 1.0, **extra},
+                          pantographs=(PantographSlot({"preset": "en50318-2002"}),),
+                          speed_m_s=speed_km_h / 3.6, start_m=30.0, end_m=570.0,
+                          time_step_s=1e-3)
+    t0 = time.perf_counter()
+    run = DirectRun(cfg)
+    setup = time.perf_counter() - t0
+    ts = run.run()
+    sim = float(ts.time_s[-1])
+    wall = ts.info["wall_time_s"]
+    return {"setup_s": setup, "rtf": sim / wall, "wall_s": wall, "sim_s": sim,
+            "modal": run.catenary.info.get("modal"), "steps": ts.time_s.size - 1}
+
+
+def core_step_us(line: str, extra: dict, speed_km_h: float, n_steps: int = 1500) -> float:
+    """The catenary alone: a 120 N +- 30 N (5 Hz) force moving at the speed from x = 100 m,
+    predict + commit + support_uplift per 1 ms step (the calls a driver makes)."""
+    cat = create_catenary({"line": line, "element_length_m": 1.0, **extra})
+    dt, v = 1e-3, speed_km_h / 3.6
+    x = np.array([100.0])
+    f = np.array([120.0])
+    cat.initialize(x, f)
+    t0 = time.perf_counter()
+    for i in range(n_steps):
+        x1 = x + v * dt
+        f1 = np.array([120.0 + 30.0 * math.sin(2 * math.pi * 5.0 * (i + 1) * dt)])
+        for k in range(8):
+            if cat.commit(cat.predict(dt, x1, f, x), f1, force=k == 7):
+                break
+        cat.support_uplift()
+        x, f = x1, f1
+    return (time.perf_counter() - t0) / n_steps * 1e6
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--spans", type=int, nargs="+", default=[10, 20, 40])
+    ap.add_argument("--cutoff", type=float, default=MODAL_CUTOFF_HZ,
+                    help=f"modal cut-off frequency, Hz (default {MODAL_CUTOFF_HZ:g})")
+    ap.add_argument("--speed", type=float, default=300.0, help="km/h")
+    ap.add_argument("--no-cache", action="store_true",
+                    help="compute the modes (OCL_COSIM_CACHE=off): shows the eigen set-up time")
+    args = ap.parse_args()
+    if args.no_cache:
+        os.environ["OCL_COSIM_CACHE"] = "off"
+    print(f"EN 50318 pantograph at {args.speed:g} km/h, x = 30..570 m, 1 ms steps, 1 m elements; "
+          f"modal cut-off {args.cutoff:g} Hz; BLAS threads "
+          f"{os.environ.get('OPENBLAS_NUM_THREADS', 'unpinned')}")
+    modal = {"model": "modal", "modal_cutoff_hz": args.cutoff}
+    rows = []
+    for spans in args.spans:
+        line = line_for(spans)
+        full = coupled(line, {}, args.speed)
+        fast = coupled(line, modal, args.speed)
+        us_full = core_step_us(line, {}, args.speed)
+        us_fast = core_step_us(line, modal, args.speed)
+        m = fast["modal"]
+        print(f"\n{spans} spans ({spans * 60} m): full {m['fe_dofs']} DOFs, modal {m['modes']} "
+              f"coordinates")
+        print(f"  set-up: full {full['setup_s']:.2f} s, modal {fast['setup_s']:.2f} s "
+              f"(modes {m['mode_setup_s']:.2f} s from {m['mode_source'].split(' ')[0]})")
+        print(f"  coupled run, real-time factor: full {full['rtf']:.2f}, modal {fast['rtf']:.2f}, "
+              f"ratio {fast['rtf'] / full['rtf']:.1f}")
+        print(f"  catenary core per step: full {us_full:.0f} us, modal {us_fast:.0f} us, "
+              f"ratio {us_full / us_fast:.1f}")
+        rows.append((spans, full["rtf"], fast["rtf"], us_full, us_fast))
+    print("\nspans  RTF full  RTF modal  ratio   core us full  core us modal  ratio")
+    for spans, rf, rm, uf, um in rows:
+        print(f"{spans:5d}  {rf:8.2f}  {rm:9.2f}  {rm / rf:5.1f}   {uf:12.0f}  {um:13.0f}  "
+              f"{uf / um:5.1f}")
+
+
+if __name__ == "__main__":
+    main()

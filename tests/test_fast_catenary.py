@@ -1,0 +1,150 @@
+"""The modal catenary (catenary_fmu/modal.py, `model = "modal"`): the full model's answers, faster.
+
+Physics checks on small lines (a few spans of the EN 50318:2002 design) and the accuracy of every
+EN 50367 statistic against the full model on short runs; the full accuracy table on the long
+cases is docs/scripts/fast_catenary_accuracy.py -> docs/fast_catenary.md. No timing here
+(benchmarks/fast_catenary.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from catenary_fmu.core import CatenaryConfigError, CatenaryStepper, create_catenary
+from catenary_fmu.modal import eigenmodes
+from orchestrator.direct import DirectRun, DirectRunConfig, PantographSlot
+from orchestrator.evaluation import evaluate
+
+from tolerances import (EIGENVALUE_REL, FAST_FORCE_ABS_N, FAST_STD_REL, FAST_UPLIFT_ABS_MM,
+                        MODAL_ALL_MODES_ABS_M, MODAL_STATIC_ABS_M)
+
+STATS_N = ("mean", "statistical_max", "statistical_min", "actual_max", "actual_min")
+
+
+def _line(tmp_path_factory, spans: int) -> str:
+    path = tmp_path_factory.mktemp("lines") / f"en50318-{spans}-spans.toml"
+    path.write_text(f'[line]\nextends = "en50318-2002"\nname = "short-{spans}"\n'
+                    f'[spans]\ncount = {spans}\n')
+    return str(path)
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    """A mode cache of this module's own (the user's cache is not touched)."""
+    mp = pytest.MonkeyPatch()
+    mp.setenv("OCL_COSIM_CACHE", str(tmp_path_factory.mktemp("cache")))
+    yield
+    mp.undo()
+
+
+@pytest.fixture(scope="module")
+def two_spans(tmp_path_factory):
+    return _line(tmp_path_factory, 2)
+
+
+@pytest.fixture(scope="module")
+def four_spans(tmp_path_factory):
+    return _line(tmp_path_factory, 4)
+
+
+def _drive(dyn, n=400, x0=20.0, speed=80.0, dt=1e-3):
+    """A moving force with a large swing (slackens droppers near it): outputs every step."""
+    x, f = np.array([x0]), np.array([150.0])
+    dyn.initialize(x, f)
+    out = []
+    for i in range(n):
+        x1 = x + speed * dt
+        f1 = np.array([150.0 + 120.0 * np.sin(0.05 * (i + 1))])
+        dyn.step(dt, x, x1, f, f1)
+        out.append(np.concatenate([dyn.wire_height(x1), dyn.wire_velocity(x1),
+                                   dyn.support_uplift(), [dyn.slack.sum()]]))
+        x, f = x1, f1
+    return np.array(out)
+
+
+def test_every_mode_kept_is_the_full_model(cache, two_spans):
+    cfg = {"line": two_spans, "element_length_m": 2.0}
+    full = create_catenary(cfg)
+    modal = create_catenary({**cfg, "model": "modal", "modal_cutoff_hz": 1e9})
+    assert modal.n_modes == full.n_dofs
+    a, b = _drive(full), _drive(modal)
+    assert a[:, -1].max() >= 1  # droppers did go slack
+    np.testing.assert_array_equal(a[:, -1], b[:, -1])
+    np.testing.assert_allclose(b[:, :-1], a[:, :-1], rtol=0, atol=MODAL_ALL_MODES_ABS_M)
+
+
+def test_static_start_matches_the_full_model(cache, four_spans):
+    cfg = {"line": four_spans, "element_length_m": 1.0}
+    full, modal = create_catenary(cfg), create_catenary({**cfg, "model": "modal"})
+    x, f = np.array([95.0, 150.0]), np.array([120.0, 150.0])
+    full.initialize(x, f)
+    modal.initialize(x, f)
+    np.testing.assert_allclose(modal.wire_height(x), full.wire_height(x), atol=MODAL_STATIC_ABS_M)
+    np.testing.assert_allclose(modal.support_uplift(), full.support_uplift(),
+                               atol=MODAL_STATIC_ABS_M)
+    np.testing.assert_array_equal(modal.slack, full.slack)
+
+
+def test_sliced_eigensolver_finds_every_mode_below_the_cut_off(cache, two_spans):
+    dyn = create_catenary({"line": two_spans, "element_length_m": 2.0})
+    K, M = dyn.K, dyn.M
+    top = (2 * np.pi * 60.0) ** 2
+    ref = scipy.linalg.eigh(K.toarray(), M.toarray(), eigvals_only=True,
+                            subset_by_value=(-np.inf, top))
+    lam, Phi = eigenmodes(K, M, top, slice_modes=40, dense_max_dofs=0)  # several slices
+    assert lam.size == ref.size
+    np.testing.assert_allclose(lam, ref, rtol=EIGENVALUE_REL)
+    np.testing.assert_allclose(Phi.T @ (M @ Phi), np.eye(lam.size), atol=1e-8)
+
+
+def test_modes_are_cached_and_give_the_same_numbers(cache, four_spans):
+    cfg = {"line": four_spans, "element_length_m": 1.0, "model": "modal"}
+    first, second = create_catenary(cfg), create_catenary(cfg)
+    assert second.mode_source.startswith("cache")
+    np.testing.assert_array_equal(_drive(first, n=50), _drive(second, n=50))
+    other = create_catenary({**cfg, "modal_cutoff_hz": 60.0})
+    assert other.n_modes < first.n_modes
+
+
+def test_state_round_trip_through_the_stepper(cache, four_spans):
+    stepper = CatenaryStepper(create_catenary({"line": four_spans, "element_length_m": 1.0,
+                                               "model": "modal"}), 2)
+    stepper.initialize([60.0, 10.0], [120.0, 0.0], [80.0, 80.0])
+    for _ in range(20):
+        stepper.do_step(1e-3, stepper._x, [80.0, 80.0], [125.0, 0.0], [0.0, 0.0])
+    saved = stepper.get_state()
+    h, up = stepper.wire_height.copy(), stepper.support_uplift().copy()
+    for _ in range(5):
+        stepper.do_step(1e-3, stepper._x, [80.0, 80.0], [140.0, 0.0], [0.0, 0.0])
+    stepper.set_state(saved)
+    np.testing.assert_array_equal(stepper.wire_height, h)
+    np.testing.assert_array_equal(stepper.support_uplift(), up)
+
+
+def test_model_key_is_checked():
+    with pytest.raises(CatenaryConfigError, match="model"):
+        create_catenary({"model": "fast"})
+    with pytest.raises(CatenaryConfigError, match="modal_cutoff_hz"):
+        create_catenary({"model": "modal", "modal_cutoff_hz": -1.0})
+
+
+def _direct(line, extra, offsets=(0.0,), start=75.0, end=235.0):
+    slots = tuple(PantographSlot({"preset": "en50318-2002"}, offset_m=o) for o in offsets)
+    run = DirectRun(DirectRunConfig(catenary={"line": line, "element_length_m": 1.0, **extra},
+                                    pantographs=slots, speed_m_s=300 / 3.6, start_m=start,
+                                    end_m=end, time_step_s=1e-3))
+    ts = run.run()
+    return ts, evaluate(ts, (3, 3), 20.0, 300 / 3.6)
+
+
+@pytest.mark.parametrize("offsets", [(0.0,), (0.0, 40.0)], ids=["one", "two-pantographs"])
+def test_every_statistic_within_the_acceptance(cache, four_spans, offsets):
+    ts_full, full = _direct(four_spans, {}, offsets)
+    ts_fast, fast = _direct(four_spans, {"model": "modal"}, offsets)
+    for a, b in zip(full, fast):
+        assert abs(b["std"] - a["std"]) <= FAST_STD_REL * a["std"]
+        for key in STATS_N:
+            assert abs(b[key] - a[key]) <= FAST_FORCE_ABS_N, key
+        assert (abs(b["max_uplift_at_support_mm"] - a["max_uplift_at_support_mm"])
+                <= FAST_UPLIFT_ABS_MM)
