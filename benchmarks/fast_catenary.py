@@ -7,7 +7,7 @@ printed: set-up time (form-finding, factorisation; for the modal core the modes,
 from the cache, with how long that took), the coupled run's real-time factor (simulated / wall
 time, set-up excluded) of both and their ratio, and the catenary core's own cost per step
 (predict + commit + support uplift against a prescribed moving force, no pantograph), in
-microseconds and as a ratio. Pin BLAS to one thread for meaningful figures:
+CPU microseconds of this process (robust to other jobs on the machine) and as a ratio. Pin BLAS to one thread for meaningful figures:
 
     OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 python benchmarks/fast_catenary.py [--spans 10 20 40]
         [--cutoff HZ] [--no-cache]
@@ -54,8 +54,8 @@ def core_step_us(line: str, extra: dict, speed_km_h: float, n_steps: int = 1500)
     x = np.array([100.0])
     f = np.array([120.0])
     cat.initialize(x, f)
-    t0 = time.perf_counter()
-    for i in range(n_steps):
+    t0 = time.process_time()  # CPU time of this process: what other jobs on the machine take
+    for i in range(n_steps):  # while it waits for a core does not count
         x1 = x + v * dt
         f1 = np.array([120.0 + 30.0 * math.sin(2 * math.pi * 5.0 * (i + 1) * dt)])
         for k in range(8):
@@ -63,7 +63,7 @@ def core_step_us(line: str, extra: dict, speed_km_h: float, n_steps: int = 1500)
                 break
         cat.support_uplift()
         x, f = x1, f1
-    return (time.perf_counter() - t0) / n_steps * 1e6
+    return (time.process_time() - t0) / n_steps * 1e6
 
 
 def main():

@@ -155,6 +155,8 @@ class _ModalOperator:
     uh_v: float
     uh_a: float
     vh_a: float
+    bt_unit: np.ndarray  # beta dt^2 Bm^T (1 - a_f) S^-1 phi_j for each contact-wire DOF j (C+1, D)
+    slack_sets: dict
 
 
 @dataclass
@@ -301,6 +303,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         Rb[-1] = 0.0
         Rs[-1] = 0.0
         self._R_el, self._Rb, self._Rs, self._el_cols = R_el, Rb, Rs, el_cols
+        self._P_cw = P_cw  # mode shapes at the contact-wire DOFs (row C: a fixed DOF, zeros)
 
     def _residual_at(self, x):
         """At load points x: (R (P, P) among them, dropper elongations per unit load (D, P),
@@ -316,13 +319,14 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         if hit is not None:
             return hit
         e, coef = self._locate_uncached(x)
-        phi = np.matmul(coef[:, None, :], self._Phi[self._cw_rows[e]])[:, 0, :]  # (P, m)
-        static = np.einsum("pa,pa->p", coef, self.setup.q[self._cw_full[e]])
-        same = e[:, None] == e[None, :]
-        R = np.einsum("pa,pab,qb->pq", coef, self._R_el[e], coef) * same
+        c3 = coef[:, None, :]
+        phi = np.matmul(c3, self._Phi[self._cw_rows[e]])[:, 0, :]  # (P, m)
+        static = (coef * self.setup.q[self._cw_full[e]]).sum(axis=1)
+        Rc = np.matmul(self._R_el[e], coef[:, :, None])[:, :, 0]  # (P, 4): R_e coef
+        R = (coef @ Rc.T) * (e[:, None] == e[None, :])  # loads in one element only
         cols = self._el_cols[e]  # (P, 4)
-        Rb = np.einsum("pa,pad->dp", coef, self._Rb[cols])
-        Rs = np.einsum("pa,pas->sp", coef, self._Rs[cols])
+        Rb = np.matmul(c3, self._Rb[cols])[:, 0, :].T
+        Rs = np.matmul(c3, self._Rs[cols])[:, 0, :].T
         out = _At(e=e, coef=coef, phi=phi, static=static, R=R, Rb=Rb, Rs=Rs, per_dt={})
         if len(self._at_cache) > 8:
             self._at_cache.clear()
@@ -379,7 +383,9 @@ class ModalCatenaryDynamics(CatenaryDynamics):
             op = _ModalOperator(dt=dt, s_inv=s_inv, Z=Z, BtZ=self.BmT @ Z,
                                 d_slack=(1 - af) * b * dt * dt * self.k_d, pu=pu, pv=pv, pa=pa,
                                 s_inv_af=af * s_inv, s_inv_1af=(1 - af) * s_inv,
-                                uh_v=dt, uh_a=dt * dt * (0.5 - b), vh_a=dt * (1 - g))
+                                uh_v=dt, uh_a=dt * dt * (0.5 - b), vh_a=dt * (1 - g),
+                                bt_unit=self._P_cw @ (Z * ((1 - af) * b * dt * dt)),
+                                slack_sets={})
             self._mops[key] = op
         return op
 
@@ -494,12 +500,12 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         Za, phiZa, btZa = unit
         slack = st.slack
         if slack.any():
-            idx = np.nonzero(slack)[0]
+            Zs, W, BmTs, N0s, kds = self._slack_operator(op, slack)
             u_c = u_hat + self.af * (st.u - u_hat)  # (1 - a_f) u_hat + a_f u
             Y = np.empty((a0.size, 1 + Za.shape[1]))
-            Y[:, 0] = a0 + op.Z[:, idx] @ (self.N0[idx] + self.k_d[idx] * (self.BmT[idx] @ u_c))
+            Y[:, 0] = a0 + Zs @ (N0s + kds * (BmTs @ u_c))
             Y[:, 1:] = Za
-            Y = self._woodbury(Y, op.Z, op.BtZ, op.d_slack, slack)
+            Y += Zs @ (W @ (BmTs @ Y))  # Woodbury: the slack droppers' stiffness removed
             a0, Za = Y[:, 0], Y[:, 1:]
             u_free = u_hat + bdt2 * a0
             cols = np.empty((a0.size, 1 + Za.shape[1]))
@@ -517,6 +523,22 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         return Prediction(dt=dt, x1=x1, w_free=at1.static + phi1 @ u_free, v_free=phi1 @ v_free,
                           G=G, H=gdt * phiZa,
                           _parts=(st, u_hat, v_hat, a0, Za, x1, bt_free, btZa))
+
+    def _slack_operator(self, op, slack):
+        """(Z_s, (diag(1/w_s) - B_s^T Z_s)^-1, B_s^T, N0_s, k_s) of a set of slack droppers,
+        cached per step length: a set usually lasts many steps."""
+        key = slack.tobytes()
+        hit = op.slack_sets.get(key)
+        if hit is None:
+            idx = np.nonzero(slack)[0]
+            Zs = np.ascontiguousarray(op.Z[:, idx])
+            small = np.diag(1.0 / op.d_slack[idx]) - op.BtZ[np.ix_(idx, idx)]
+            hit = (Zs, np.linalg.inv(small), np.ascontiguousarray(self.BmT[idx]),
+                   self.N0[idx], self.k_d[idx])
+            if len(op.slack_sets) > 64:
+                op.slack_sets.clear()
+            op.slack_sets[key] = hit
+        return hit
 
     def commit(self, pred: Prediction, f1, force: bool = False) -> bool:
         """As `CatenaryDynamics.commit` (one slack test instead of two)."""
@@ -564,7 +586,10 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         if unit is None:
             Za = np.zeros((a0.size, x1.size))
             Za[:, loaded] = op.s_inv_1af[:, None] * at1.phi[loaded].T
-            btZa = self.nb * op.dt * op.dt * (self.BmT @ Za) + at1.Rb * loaded
+            # B^T of the unit-load responses from the per-DOF table (no product with B^T)
+            cols = self._el_cols[at1.e]
+            btZa = (np.matmul(at1.coef[:, None, :], op.bt_unit[cols])[:, 0, :].T
+                    + at1.Rb) * loaded
             unit = (Za, at1.phi @ Za, btZa)
             at1.per_dt[lkey] = unit
         out = (u_hat, v_hat, a0, at1, unit)
