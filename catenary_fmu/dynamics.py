@@ -182,6 +182,7 @@ class CatenaryDynamics:
         L0 = setup.L0[s.length_slices()["droppers"]]
         self.k_d = dr.EA / L0 if dr.EA is not None else np.full(dr.count, float(dr.stiffness))
         self.N0 = asm.axial["droppers"].copy()
+        self._axial = asm.axial  # element forces at the static state (the fast path reads them)
         rows = np.concatenate([top, bot], axis=1).ravel()
         vals = np.concatenate([n_vec, -n_vec], axis=1).ravel()
         cols = np.repeat(np.arange(dr.count), 2 * d)

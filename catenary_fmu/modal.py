@@ -51,7 +51,8 @@ log = logging.getLogger(__name__)
 
 CACHE_VERSION = 2  # bump when what is cached or how it is computed changes
 DENSE_MAX_DOFS = 2500  # up to this size the dense generalised eigensolver is the faster one
-SLICE_MODES = 160  # eigenpairs per shift-invert slice: only the eigensolver's speed depends on it
+SLICE_MODES = 160
+STEP_REACH = 50.0  # decay lengths of S^-1 beyond which one step's compliance is zero (e^-50)  # eigenpairs per shift-invert slice: only the eigensolver's speed depends on it
 
 
 def cache_dir() -> Path | None:
@@ -157,6 +158,12 @@ class _ModalOperator:
     vh_a: float
     bt_unit: np.ndarray  # beta dt^2 Bm^T (1 - a_f) S^-1 phi_j for each contact-wire DOF j (C+1, D)
     slack_sets: dict
+    A3: np.ndarray  # [u_hat; v_hat; 0] = A3 @ [u; v; a]
+    PX: np.ndarray  # (3, m): a0 = sum_k PX[k] X[k] (+ start loads)
+    cvec: np.ndarray  # (3, 1): [u; v; a]_end = [u_hat; v_hat; 0] + cvec a_end
+    bdt2: float
+    gdt: float
+    reach_per_c: float  # sqrt(c_k / c_m): the decay length of S^-1 per unit wave speed
 
 
 @dataclass
@@ -165,6 +172,7 @@ class _At:
     heights, residual flexibilities (among the loads, to the droppers, to the steady arms), and
     per step length the unit-load responses of the all-taut step."""
 
+    x: np.ndarray
     e: np.ndarray
     coef: np.ndarray
     phi: np.ndarray
@@ -179,7 +187,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
     """`CatenaryDynamics` with the modes of (K, M) below `cutoff_hz` as its coordinates."""
 
     def __init__(self, setup: DynamicSetup, options: DynamicsOptions = DynamicsOptions(),
-                 cutoff_hz: float = 80.0, use_cache: bool = True):
+                 cutoff_hz: float = 100.0, use_cache: bool = True):
         super().__init__(setup, options)
         if not (cutoff_hz > 0 and math.isfinite(cutoff_hz)):
             raise DynamicsError(f"cutoff_hz: expected a positive frequency, got {cutoff_hz!r}")
@@ -210,6 +218,10 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         self.Bm = np.ascontiguousarray(self.BmT.T)
         self._mops: dict[float, _ModalOperator] = {}
         self._at_cache: dict[bytes, _At] = {}
+        # the load wire's wave speed, for the reach of one step's compliance (_unit)
+        w = self._s.wires[setup.load_wire]
+        tension = float(np.median(np.abs(self._axial[w.name].N)))
+        self._wave_speed = math.sqrt(tension / w.mass_per_m)
         t1 = time.perf_counter()
         self._residual_flexibility()
         self.residual_time_s = time.perf_counter() - t1
@@ -217,7 +229,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
 
     @classmethod
     def from_statics(cls, statics, options: DynamicsOptions = DynamicsOptions(),
-                     cutoff_hz: float = 80.0, use_cache: bool = True):
+                     cutoff_hz: float = 100.0, use_cache: bool = True):
         m = statics.model
         from .catenary import CW
         setup = DynamicSetup(structure=statics.structure, q=statics.q, L0=statics.L0,
@@ -327,7 +339,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         cols = self._el_cols[e]  # (P, 4)
         Rb = np.matmul(c3, self._Rb[cols])[:, 0, :].T
         Rs = np.matmul(c3, self._Rs[cols])[:, 0, :].T
-        out = _At(e=e, coef=coef, phi=phi, static=static, R=R, Rb=Rb, Rs=Rs, per_dt={})
+        out = _At(x=x.copy(), e=e, coef=coef, phi=phi, static=static, R=R, Rb=Rb, Rs=Rs, per_dt={})
         if len(self._at_cache) > 8:
             self._at_cache.clear()
         self._at_cache[key] = out
@@ -385,7 +397,15 @@ class ModalCatenaryDynamics(CatenaryDynamics):
                                 s_inv_af=af * s_inv, s_inv_1af=(1 - af) * s_inv,
                                 uh_v=dt, uh_a=dt * dt * (0.5 - b), vh_a=dt * (1 - g),
                                 bt_unit=self._P_cw @ (Z * ((1 - af) * b * dt * dt)),
-                                slack_sets={})
+                                slack_sets={},
+                                A3=np.array([[1.0, dt, dt * dt * (0.5 - b)],
+                                             [0.0, 1.0, dt * (1 - g)], [0.0, 0.0, 0.0]]),
+                                PX=np.stack([pu, pv, pa]),
+                                cvec=np.array([[b * dt * dt], [g * dt], [1.0]]),
+                                bdt2=b * dt * dt, gdt=g * dt,
+                                reach_per_c=math.sqrt(
+                                    (1 - af) * (g * dt * self.beta + b * dt * dt)
+                                    / ((1 - am) + (1 - af) * g * dt * self.alpha)))
             self._mops[key] = op
         return op
 
@@ -483,6 +503,8 @@ class ModalCatenaryDynamics(CatenaryDynamics):
 
     # --- stepping ------------------------------------------------------------------------------
     def predict(self, dt: float, x1, f0, x0=None, loaded=None) -> Prediction:
+        """As `CatenaryDynamics.predict`. The state is handled as one (3, m) array [u; v; a]:
+        the predictors, the free end state and the committed state are a few operations on it."""
         if not (dt > 0 and math.isfinite(dt)):
             raise DynamicsError(f"step: expected a positive step length, got {dt!r}")
         st = self._require()
@@ -492,37 +514,36 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         if x0.shape != x1.shape:
             x0 = x1
         op = self.operator(dt)
-        g, b = self.gamma, self.nb
-        bdt2, gdt = b * dt * dt, g * dt
         loaded = np.ones(x1.size, bool) if loaded is None else np.asarray(loaded, bool)
-        u_hat, v_hat, a0, at1, unit = self._base_solve(st, op, dt, x0, x1, f0, loaded)
-        phi1 = at1.phi
-        Za, phiZa, btZa = unit
+        Hx, Xf, at1, unit = self._base_solve(st, op, x0, x1, f0, loaded)
+        Za, G, H, btZa = unit
         slack = st.slack
         if slack.any():
             Zs, W, BmTs, N0s, kds = self._slack_operator(op, slack)
-            u_c = u_hat + self.af * (st.u - u_hat)  # (1 - a_f) u_hat + a_f u
-            Y = np.empty((a0.size, 1 + Za.shape[1]))
-            Y[:, 0] = a0 + Zs @ (N0s + kds * (BmTs @ u_c))
+            u_c = Hx[0] + self.af * (st.u - Hx[0])  # (1 - a_f) u_hat + a_f u
+            Y = np.empty((Za.shape[0], 1 + Za.shape[1]))
+            Y[:, 0] = Xf[2] + Zs @ (N0s + kds * (BmTs @ u_c))
             Y[:, 1:] = Za
             Y += Zs @ (W @ (BmTs @ Y))  # Woodbury: the slack droppers' stiffness removed
-            a0, Za = Y[:, 0], Y[:, 1:]
-            u_free = u_hat + bdt2 * a0
-            cols = np.empty((a0.size, 1 + Za.shape[1]))
-            cols[:, 0] = u_free
-            cols[:, 1:] = Za
-            bt = self.BmT @ cols
-            bt_free, btZa = bt[:, 0], bdt2 * bt[:, 1:] + at1.Rb * loaded
-            phiZa = phi1 @ Za
-            G = bdt2 * phiZa + at1.R * loaded
+            Za = Y[:, 1:]
+            Xf = Hx + op.cvec * Y[:, 0]
+            Y[:, 0] = Xf[0]
+            bt = self.BmT @ Y
+            bt_free, btZa = bt[:, 0], op.bdt2 * bt[:, 1:] + at1.Rb * loaded
+            phiZa = (at1.phi @ Za) * self._unit(op, at1, loaded)[5]  # loads far apart: 0
+            G, H = op.bdt2 * phiZa + at1.R * loaded, op.gdt * phiZa
         else:
-            u_free = u_hat + bdt2 * a0
-            bt_free = self.BmT @ u_free
-            G = bdt2 * phiZa + at1.R * loaded
-        v_free = v_hat + gdt * a0
-        return Prediction(dt=dt, x1=x1, w_free=at1.static + phi1 @ u_free, v_free=phi1 @ v_free,
-                          G=G, H=gdt * phiZa,
-                          _parts=(st, u_hat, v_hat, a0, Za, x1, bt_free, btZa))
+            bt_free = self.BmT @ Xf[0]
+        wv = at1.phi @ Xf[:2].T  # (P, 2): heights and velocities of the free end state
+        return Prediction(dt=dt, x1=x1, w_free=at1.static + wv[:, 0], v_free=wv[:, 1], G=G,
+                          H=H, _parts=(st, Xf, None, None, Za, x1, bt_free, btZa))
+
+    def _stacked(self, st) -> np.ndarray:
+        """The state as one (3, m) array (a view when the state was made by commit)."""
+        X = st.u.base
+        if X is not None and X.shape == (3, self.n_dofs) and st.v.base is X and st.a.base is X:
+            return X
+        return np.stack([st.u, st.v, st.a])
 
     def _slack_operator(self, op, slack):
         """(Z_s, (diag(1/w_s) - B_s^T Z_s)^-1, B_s^T, N0_s, k_s) of a set of slack droppers,
@@ -546,52 +567,68 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         if st is not self._state:
             raise DynamicsError("commit() of a prediction made from another state")
         f1 = np.atleast_1d(np.asarray(f1, float))
-        _, u_hat, v_hat, a0, Za, x1, bt_free, btZa = pred._parts
+        _, Xf, _, _, Za, x1, bt_free, btZa = pred._parts
         slack = self.N0 + self.k_d * (bt_free + btZa @ f1) < 0.0
         if not force and not np.array_equal(slack, st.slack):
             self._state = CatenaryState(time=st.time, u=st.u, v=st.v, a=st.a, slack=slack,
                                         load_x=st.load_x, load_f=st.load_f)
             return False
-        dt = pred.dt
-        a1 = a0 + Za @ f1
-        self._state = CatenaryState(time=st.time + dt, u=u_hat + (self.nb * dt * dt) * a1,
-                                    v=v_hat + (self.gamma * dt) * a1, a=a1, slack=slack,
-                                    load_x=x1, load_f=f1)
+        X1 = Xf + self.operator(pred.dt).cvec * (Za @ f1)
+        self._state = CatenaryState(time=st.time + pred.dt, u=X1[0], v=X1[1], a=X1[2],
+                                    slack=slack, load_x=x1, load_f=f1)
         self._last = (x1, f1)
         return True
 
-    def _base_solve(self, st, op, dt, x0, x1, f0, loaded):
+    def _end_state(self, pred: Prediction, f1: np.ndarray):
+        _, Xf, _, _, Za, *_ = pred._parts
+        X1 = Xf + self.operator(pred.dt).cvec * (Za @ f1)
+        return X1[0], X1[1], X1[2], self._slack_after(pred, f1)
+
+    def _base_solve(self, st, op, x0, x1, f0, loaded):
         """The slack-independent part of a step (cached for the active-set iterations): the
-        predictors, the all-taut acceleration under the start loads, and the responses to unit
-        end loads (these depend on the positions only: cached with them)."""
-        key = (dt, x0.tobytes(), x1.tobytes(), f0.tobytes(), loaded.tobytes())
+        predictors Hx = [u_hat; v_hat; 0], the free end state Xf = [u_free; v_free; a0] (all
+        taut, no end load) and the responses to unit end loads (these depend on the positions
+        only: cached with them)."""
+        key = (op.dt, x0.tobytes(), x1.tobytes(), f0.tobytes(), loaded.tobytes())
         cached = self._base
         if cached is not None and cached[1] == key and (
                 cached[0] is st or (np.array_equal(cached[0].u, st.u)
                                     and np.array_equal(cached[0].v, st.v)
                                     and np.array_equal(cached[0].a, st.a))):
             return cached[2]
-        u, v, a = st.u, st.v, st.a
-        u_hat = u + op.uh_v * v
-        u_hat += op.uh_a * a
-        v_hat = v + op.vh_a * a
-        a0 = op.pu * u
-        a0 += op.pv * v
-        a0 += op.pa * a
+        X = self._stacked(st)
+        Hx = op.A3 @ X
+        a0 = np.einsum("km,km->m", op.PX, X)
         if self.af != 0.0 and np.any(f0):
-            a0 += op.s_inv_af * (f0 @ self._at(x0).phi)
+            a0 += f0 @ self._unit(op, self._at(x0), loaded)[4]
+        Xf = Hx + op.cvec * a0
         at1 = self._at(x1)
-        lkey = (op.dt, loaded.tobytes())
-        unit = at1.per_dt.get(lkey)
-        if unit is None:
-            Za = np.zeros((a0.size, x1.size))
-            Za[:, loaded] = op.s_inv_1af[:, None] * at1.phi[loaded].T
-            # B^T of the unit-load responses from the per-DOF table (no product with B^T)
-            cols = self._el_cols[at1.e]
-            btZa = (np.matmul(at1.coef[:, None, :], op.bt_unit[cols])[:, 0, :].T
-                    + at1.Rb) * loaded
-            unit = (Za, at1.phi @ Za, btZa)
-            at1.per_dt[lkey] = unit
-        out = (u_hat, v_hat, a0, at1, unit)
+        out = (Hx, Xf, at1, self._unit(op, at1, loaded)[:4])
         self._base = (st, key, out)
         return out
+
+    def _unit(self, op, at, loaded):
+        """Per step length at load positions: (Za (m, P) end-load accelerations, G, H, the
+        droppers' elongations per unit end load, a_f S^-1 phi (P, m) for the start loads,
+        which loads are near enough to couple within a step (P, P))."""
+        lkey = (op.dt, loaded.tobytes())
+        unit = at.per_dt.get(lkey)
+        if unit is None:
+            Za = np.zeros((self.n_dofs, at.e.size))
+            Za[:, loaded] = op.s_inv_1af[:, None] * at.phi[loaded].T
+            phiZa = at.phi @ Za
+            cols = self._el_cols[at.e]  # B^T of the unit responses from the per-DOF table
+            btZa = (np.matmul(at.coef[:, None, :], op.bt_unit[cols])[:, 0, :].T
+                    + at.Rb) * loaded
+            # One step's compliance between loads far apart is zero: in the full model S^-1
+            # decays along the wire over l = c sqrt(c_k / c_m) (7 cm at 1 ms), so loads more
+            # than STEP_REACH l (and one element) apart do not couple within a step; the
+            # truncated modal sum leaves ~1e-10 m/N there, a spurious coupling that the
+            # contact solve's brackets do not tolerate.
+            reach = STEP_REACH * op.reach_per_c * self._wave_speed + 1.0
+            near = np.abs(at.x[:, None] - at.x[None, :]) <= reach
+            phiZa = phiZa * near
+            unit = (Za, op.bdt2 * phiZa + at.R * loaded, op.gdt * phiZa, btZa,
+                    at.phi * op.s_inv_af, near)
+            at.per_dt[lkey] = unit
+        return unit
