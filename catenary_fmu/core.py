@@ -23,7 +23,7 @@ from .statics import form_find
 
 MODELS = ("full", "modal")
 # the modal fast path's cut-off: the convergence table in docs/fast_catenary.md
-MODAL_CUTOFF_HZ = 100.0
+MODAL_CUTOFF_HZ = 120.0
 
 
 class CatenaryConfigError(ValueError):

@@ -187,7 +187,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
     """`CatenaryDynamics` with the modes of (K, M) below `cutoff_hz` as its coordinates."""
 
     def __init__(self, setup: DynamicSetup, options: DynamicsOptions = DynamicsOptions(),
-                 cutoff_hz: float = 100.0, use_cache: bool = True):
+                 cutoff_hz: float = 120.0, use_cache: bool = True):
         super().__init__(setup, options)
         if not (cutoff_hz > 0 and math.isfinite(cutoff_hz)):
             raise DynamicsError(f"cutoff_hz: expected a positive frequency, got {cutoff_hz!r}")
@@ -218,6 +218,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         self.Bm = np.ascontiguousarray(self.BmT.T)
         self._mops: dict[float, _ModalOperator] = {}
         self._at_cache: dict[bytes, _At] = {}
+        self._el_cache: dict[int, tuple] = {}
         # the load wire's wave speed, for the reach of one step's compliance (_unit)
         w = self._s.wires[setup.load_wire]
         tension = float(np.median(np.abs(self._axial[w.name].N)))
@@ -229,7 +230,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
 
     @classmethod
     def from_statics(cls, statics, options: DynamicsOptions = DynamicsOptions(),
-                     cutoff_hz: float = 100.0, use_cache: bool = True):
+                     cutoff_hz: float = 120.0, use_cache: bool = True):
         m = statics.model
         from .catenary import CW
         setup = DynamicSetup(structure=statics.structure, q=statics.q, L0=statics.L0,
@@ -323,6 +324,21 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         at = self._at(x)
         return at.R, at.Rb, at.Rs
 
+    def _element(self, k: int):
+        """Contiguous copies of one contact-wire element's rows (mode shapes (4, m), residual
+        to the droppers (4, D) and steady arms (4, S), its residual block (4, 4)), kept for the
+        last few elements: a load stays on an element for many steps."""
+        hit = self._el_cache.get(k)
+        if hit is None:
+            cols = self._el_cols[k]
+            hit = (np.ascontiguousarray(self._Phi[self._cw_rows[k]]),
+                   np.ascontiguousarray(self._Rb[cols]), np.ascontiguousarray(self._Rs[cols]),
+                   self._R_el[k])
+            if len(self._el_cache) > 16:
+                self._el_cache.clear()
+            self._el_cache[k] = hit
+        return hit
+
     def _at(self, x) -> "_At":
         """Everything that depends on the load positions only, cached for the last few."""
         x = np.atleast_1d(np.asarray(x, float))
@@ -331,14 +347,13 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         if hit is not None:
             return hit
         e, coef = self._locate_uncached(x)
-        c3 = coef[:, None, :]
-        phi = np.matmul(c3, self._Phi[self._cw_rows[e]])[:, 0, :]  # (P, m)
+        blocks = [self._element(k) for k in e.tolist()]
+        phi = np.stack([c @ blk[0] for c, blk in zip(coef, blocks)])  # (P, m)
         static = (coef * self.setup.q[self._cw_full[e]]).sum(axis=1)
-        Rc = np.matmul(self._R_el[e], coef[:, :, None])[:, :, 0]  # (P, 4): R_e coef
+        Rc = np.stack([blk[3] @ c for c, blk in zip(coef, blocks)])  # (P, 4): R_e coef
         R = (coef @ Rc.T) * (e[:, None] == e[None, :])  # loads in one element only
-        cols = self._el_cols[e]  # (P, 4)
-        Rb = np.matmul(c3, self._Rb[cols])[:, 0, :].T
-        Rs = np.matmul(c3, self._Rs[cols])[:, 0, :].T
+        Rb = np.stack([c @ blk[1] for c, blk in zip(coef, blocks)], axis=1)  # (D, P)
+        Rs = np.stack([c @ blk[2] for c, blk in zip(coef, blocks)], axis=1)  # (S, P)
         out = _At(x=x.copy(), e=e, coef=coef, phi=phi, static=static, R=R, Rb=Rb, Rs=Rs, per_dt={})
         if len(self._at_cache) > 8:
             self._at_cache.clear()
@@ -519,17 +534,19 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         Za, G, H, btZa = unit
         slack = st.slack
         if slack.any():
-            Zs, W, BmTs, N0s, kds = self._slack_operator(op, slack)
+            Zs, W, BmTs, N0s, kds, BtZs = self._slack_operator(op, slack)
             u_c = Hx[0] + self.af * (st.u - Hx[0])  # (1 - a_f) u_hat + a_f u
+            c0 = N0s + kds * (BmTs @ u_c)  # the slack droppers' forces at u_c, removed
             Y = np.empty((Za.shape[0], 1 + Za.shape[1]))
-            Y[:, 0] = Xf[2] + Zs @ (N0s + kds * (BmTs @ u_c))
+            Y[:, 0] = Xf[2] + Zs @ c0
             Y[:, 1:] = Za
-            Y += Zs @ (W @ (BmTs @ Y))  # Woodbury: the slack droppers' stiffness removed
+            corr = W @ (BmTs @ Y)
+            Y += Zs @ corr  # Woodbury: the slack droppers' stiffness removed
+            bt_free = self.BmT @ Xf[0]  # all taut, then the slack corrections (B^T Z_s known)
             Za = Y[:, 1:]
             Xf = Hx + op.cvec * Y[:, 0]
-            Y[:, 0] = Xf[0]
-            bt = self.BmT @ Y
-            bt_free, btZa = bt[:, 0], op.bdt2 * bt[:, 1:] + at1.Rb * loaded
+            bt_free = bt_free + op.bdt2 * (BtZs @ (c0 + corr[:, 0]))
+            btZa = btZa + op.bdt2 * (BtZs @ corr[:, 1:])
             phiZa = (at1.phi @ Za) * self._unit(op, at1, loaded)[5]  # loads far apart: 0
             G, H = op.bdt2 * phiZa + at1.R * loaded, op.gdt * phiZa
         else:
@@ -546,7 +563,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         return np.stack([st.u, st.v, st.a])
 
     def _slack_operator(self, op, slack):
-        """(Z_s, (diag(1/w_s) - B_s^T Z_s)^-1, B_s^T, N0_s, k_s) of a set of slack droppers,
+        """(Z_s, (diag(1/w_s) - B_s^T Z_s)^-1, B_s^T, N0_s, k_s, B^T Z_s) of a set of slack droppers,
         cached per step length: a set usually lasts many steps."""
         key = slack.tobytes()
         hit = op.slack_sets.get(key)
@@ -555,7 +572,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
             Zs = np.ascontiguousarray(op.Z[:, idx])
             small = np.diag(1.0 / op.d_slack[idx]) - op.BtZ[np.ix_(idx, idx)]
             hit = (Zs, np.linalg.inv(small), np.ascontiguousarray(self.BmT[idx]),
-                   self.N0[idx], self.k_d[idx])
+                   self.N0[idx], self.k_d[idx], np.ascontiguousarray(op.BtZ[:, idx]))
             if len(op.slack_sets) > 64:
                 op.slack_sets.clear()
             op.slack_sets[key] = hit
