@@ -148,3 +148,28 @@ def test_every_statistic_within_the_acceptance(cache, four_spans, offsets):
             assert abs(b[key] - a[key]) <= FAST_FORCE_ABS_N, key
         assert (abs(b["max_uplift_at_support_mm"] - a["max_uplift_at_support_mm"])
                 <= FAST_UPLIFT_ABS_MM)
+
+
+def test_state_survives_the_fmu_serialisation(cache, four_spans):
+    """The FMU slave flattens the core state's dataclass fields into an npz archive and rebuilds
+    a dynamics.CatenaryState from them (ocl_catenary_slave._get_fmu_state / _set_fmu_state):
+    the modal state (with its last loads) must come back exactly."""
+    import dataclasses
+    import io
+
+    from catenary_fmu.dynamics import CatenaryState
+
+    dyn = create_catenary({"line": four_spans, "element_length_m": 1.0, "model": "modal"})
+    _drive(dyn, n=30, x0=60.0)
+    st = dyn.get_state()
+    buffer = io.BytesIO()
+    np.savez(buffer, **{f.name: np.asarray(getattr(st, f.name)) for f in dataclasses.fields(st)})
+    with np.load(io.BytesIO(buffer.getvalue()), allow_pickle=False) as z:
+        back = CatenaryState(**{k: (z[k].item() if z[k].ndim == 0 else z[k].copy())
+                                for k in z.files})
+    x = st.load_x
+    h, up = dyn.wire_height(x), dyn.support_uplift()
+    _drive(dyn, n=5, x0=100.0)
+    dyn.set_state(back)
+    np.testing.assert_array_equal(dyn.wire_height(x), h)
+    np.testing.assert_array_equal(dyn.support_uplift(), up)
