@@ -12,7 +12,15 @@ hardware-in-the-loop catenary). The same generalised-alpha step applied mode by 
 model's step written in another basis: with every mode kept the two give the same numbers to
 round-off (tests/test_fast_catenary.py checks this). The fast path keeps only the modes below a
 cut-off frequency `cutoff_hz` (its one parameter, chosen by convergence: docs/fast_catenary.md),
-so a step costs O(modes) vector operations instead of a banded solve of every DOF.
+so a step costs O(modes) vector operations instead of a banded solve of every DOF; the
+droppers' elongation test costs O(droppers x modes), which grows with the square of the line
+length (docs/fast_catenary.md: not the length-independent cost issue 12 asks for).
+
+Two additions make the truncated basis give the full model's answers (measured, ibid.): the
+droppers' static release shapes K^-1 b_d appended to the modes (Rayleigh-Ritz; without them a
+slack dropper cannot let the contact wire part from the messenger), and the quasi-static
+residual flexibility of the left-out modes for the moving loads (at the load, the droppers and
+the steady arms), which makes the static deflection under a pantograph exact.
 
 Dropper slackening stays exact in form: a slack dropper removes N0_d + k_d b_d.u along b_d, in
 modal coordinates along bm_d = Phi^T b_d, applied as a low-rank (Woodbury) correction of the
@@ -22,8 +30,9 @@ functions (the full model's own interpolation).
 
 Modes: shift-invert Lanczos (scipy eigsh) over successive slices of the spectrum up to the
 cut-off, each slice accepting only the eigenvalues it has provably all of (the k nearest to its
-shift), cached on disk keyed by a hash of K, M and the cut-off (only the mode-shape rows the
-model reads: contact-wire DOFs, steady arms, dropper ends).
+shift); dense LAPACK up to DENSE_MAX_DOFS. Cached on disk keyed by a hash of K, M, the rows kept
+and the cut-off (only the mode-shape rows the model reads: contact-wire DOFs, steady arms,
+dropper ends); see `cache_dir`.
 
 Same protocol as `CatenaryDynamics` (initialize, predict, commit, refine, step, wire_height,
 wire_velocity, support_uplift, get_state / set_state); the state's u, v, a are modal coordinates.
@@ -510,11 +519,6 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         if st.load_x.size:
             bt = bt + self._residual_at(st.load_x)[1] @ st.load_f
         return np.where(st.slack, 0.0, self.N0 + self.k_d * bt)
-
-    def displacement(self) -> np.ndarray:
-        """Not available: the modal model keeps only the mode-shape rows it reads."""
-        raise DynamicsError("the modal catenary keeps mode shapes only at the contact wire, the "
-                            "steady arms and the dropper ends")
 
     # --- stepping ------------------------------------------------------------------------------
     def predict(self, dt: float, x1, f0, x0=None, loaded=None) -> Prediction:
