@@ -5,9 +5,11 @@ benchmarks/lines/), the EN 50318 pantograph at 300 km/h from x = 30 m to 570 m (
 1 ms steps, 1 m elements) runs with the full finite-element catenary and with the modal one;
 printed: set-up time (form-finding, factorisation; for the modal core the modes, computed or read
 from the cache, with how long that took), the coupled run's real-time factor (simulated / wall
-time, set-up excluded) of both and their ratio, and the catenary core's own cost per step
-(predict + commit + support uplift against a prescribed moving force, no pantograph), in
-CPU microseconds of this process (robust to other jobs on the machine) and as a ratio. Pin BLAS to one thread for meaningful figures:
+time, set-up excluded) of both and their ratio, the catenary's CPU time per step inside the
+coupled run (its predict, commit and support_uplift calls), and the catenary core's cost per
+step alone (the same calls against a prescribed moving force of 120 +- 30 N, which keeps more
+droppers slack than a pantograph does), in CPU microseconds of this process (robust to other
+jobs on the machine) and as ratios. Pin BLAS to one thread for meaningful figures:
 
     OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 python benchmarks/fast_catenary.py [--spans 10 20 40]
         [--cutoff HZ] [--no-cache]
@@ -39,11 +41,26 @@ def coupled(line: str, extra: dict, speed_km_h: float) -> dict:
     t0 = time.perf_counter()
     run = DirectRun(cfg)
     setup = time.perf_counter() - t0
+    cat, spent = run.catenary, [0.0]
+    for name in ("predict", "commit", "support_uplift"):  # the catenary's share of the run
+        setattr(cat, name, _timed(getattr(cat, name), spent))
     ts = run.run()
     sim = float(ts.time_s[-1])
     wall = ts.info["wall_time_s"]
+    steps = ts.time_s.size - 1
     return {"setup_s": setup, "rtf": sim / wall, "wall_s": wall, "sim_s": sim,
-            "modal": run.catenary.info.get("modal"), "steps": ts.time_s.size - 1}
+            "modal": cat.info.get("modal"), "steps": steps,
+            "catenary_us": spent[0] / steps * 1e6}
+
+
+def _timed(method, spent):
+    def call(*args, **kwargs):
+        t = time.process_time()
+        try:
+            return method(*args, **kwargs)
+        finally:
+            spent[0] += time.process_time() - t
+    return call
 
 
 def core_step_us(line: str, extra: dict, speed_km_h: float, n_steps: int = 1500) -> float:
@@ -95,13 +112,18 @@ def main():
               f"(modes {m['mode_setup_s']:.2f} s from {m['mode_source'].split(' ')[0]})")
         print(f"  coupled run, real-time factor: full {full['rtf']:.2f}, modal {fast['rtf']:.2f}, "
               f"ratio {fast['rtf'] / full['rtf']:.1f}")
-        print(f"  catenary core per step: full {us_full:.0f} us, modal {us_fast:.0f} us, "
-              f"ratio {us_full / us_fast:.1f}")
-        rows.append((spans, full["rtf"], fast["rtf"], us_full, us_fast))
-    print("\nspans  RTF full  RTF modal  ratio   core us full  core us modal  ratio")
-    for spans, rf, rm, uf, um in rows:
-        print(f"{spans:5d}  {rf:8.2f}  {rm:9.2f}  {rm / rf:5.1f}   {uf:12.0f}  {um:13.0f}  "
-              f"{uf / um:5.1f}")
+        print(f"  catenary's CPU time per step in the coupled run: full "
+              f"{full['catenary_us']:.0f} us, modal {fast['catenary_us']:.0f} us, ratio "
+              f"{full['catenary_us'] / fast['catenary_us']:.1f}")
+        print(f"  catenary core alone per step (prescribed force): full {us_full:.0f} us, modal "
+              f"{us_fast:.0f} us, ratio {us_full / us_fast:.1f}")
+        rows.append((spans, full["rtf"], fast["rtf"], full["catenary_us"], fast["catenary_us"],
+                     us_full, us_fast))
+    print("\nspans  RTF full  RTF modal  ratio | coupled: cat us full  modal  ratio | alone: "
+          "us full  modal  ratio")
+    for spans, rf, rm, cf, cm, uf, um in rows:
+        print(f"{spans:5d}  {rf:8.2f}  {rm:9.2f}  {rm / rf:5.1f} | {cf:16.0f}  {cm:5.0f}  "
+              f"{cf / cm:5.1f} | {uf:13.0f}  {um:5.0f}  {uf / um:5.1f}")
 
 
 if __name__ == "__main__":
