@@ -233,7 +233,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         tension = float(np.median(np.abs(self._axial[w.name].N)))
         self._wave_speed = math.sqrt(tension / w.mass_per_m)
         t1 = time.perf_counter()
-        self._residual_flexibility()
+        self._cached_residual_flexibility()
         self.residual_time_s = time.perf_counter() - t1
         self.setup_time_s = time.perf_counter() - t0
 
@@ -259,6 +259,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         key = h.hexdigest()[:32]
         folder = cache_dir() if use_cache else None
         path = folder / f"{key}.npz" if folder is not None else None
+        self._cache_path = path
         if path is not None and path.is_file():
             try:
                 with np.load(path, allow_pickle=False) as z:
@@ -279,7 +280,31 @@ class ModalCatenaryDynamics(CatenaryDynamics):
                 log.warning("could not write the mode cache %s (%s)", path, exc)
         return omega2, phi_rows, "computed"
 
-    def _residual_flexibility(self) -> None:
+    def _cached_residual_flexibility(self) -> None:
+        """The residual flexibility, read from beside the cached modes when there (it follows
+        from K and the modes, so the modes' key is its key), else computed and stored."""
+        path = self._cache_path
+        rpath = path.with_name(path.stem + ".residual.npz") if path is not None else None
+        if rpath is not None and rpath.is_file():
+            try:
+                with np.load(rpath, allow_pickle=False) as z:
+                    R_el, Rb, Rs = z["R_el"].copy(), z["Rb"].copy(), z["Rs"].copy()
+                if R_el.shape == (self._cw_red.shape[0], 4, 4) and Rb.shape[1] == self.k_d.size:
+                    self._residual_flexibility(compute=False)
+                    self._R_el, self._Rb, self._Rs = R_el, Rb, Rs
+                    return
+            except (OSError, ValueError, KeyError) as exc:
+                log.warning("ignoring unreadable residual cache %s (%s)", rpath, exc)
+        self._residual_flexibility()
+        if rpath is not None:
+            try:
+                tmp = rpath.with_suffix(f".{os.getpid()}.tmp.npz")
+                np.savez(tmp, R_el=self._R_el, Rb=self._Rb, Rs=self._Rs)
+                os.replace(tmp, rpath)
+            except OSError as exc:
+                log.warning("could not write the residual cache %s (%s)", rpath, exc)
+
+    def _residual_flexibility(self, compute: bool = True) -> None:
         """The static correction of the truncated modes for the moving loads (Dickens & al.'s
         modal truncation augmentation in its quasi-static form): the modes left out respond to a
         load far below their frequencies, i.e. statically, with the residual flexibility
@@ -292,6 +317,11 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         cpos = np.full(n + 1, cw.size)  # reduced DOF -> position in cw (fixed -> the zero row)
         cpos[cw] = np.arange(cw.size)
         E = self._cw_red.shape[0]
+        el_cols = cpos[np.where(self._cw_red >= 0, self._cw_red, n)]  # (E, 4) column positions
+        self._el_cols = el_cols
+        self._P_cw = self._Phi[self._where[np.concatenate([cw, [n]])]]  # (C + 1, m), row C: 0
+        if not compute:  # only the index tables (the flexibilities come from the cache)
+            return
         R_el = np.zeros((E, 4, 4))
         Rb = np.zeros((cw.size + 1, self.k_d.size))
         Rs = np.zeros((cw.size + 1, self._support_red.size))
