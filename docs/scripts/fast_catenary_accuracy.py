@@ -130,6 +130,8 @@ def main():
     ap.add_argument("--skip-convergence", action="store_true")
     ap.add_argument("--skip-accuracy", action="store_true")
     ap.add_argument("--rerun-full", action="store_true")
+    ap.add_argument("--full-only", action="store_true",
+                    help="only the full model's runs (e.g. while the modes are computed elsewhere)")
     args = ap.parse_args()
     data = json.loads(DATA.read_text()) if DATA.exists() else {}
     results = data.setdefault("cases", {})
@@ -147,6 +149,10 @@ def main():
         r = results.setdefault(name, {})
         if args.rerun_full or "full" not in r:
             r["full"] = run(d, {})
+        if args.full_only:
+            print(f"{name}: full {r['full']['wall_s']:.1f} s", flush=True)
+            save()
+            continue
         r["modal"] = run(d, {"model": "modal"})
         ok = all(verdict(a, b)[0] for a, b in zip(r["full"]["stats"], r["modal"]["stats"]))
         print(f"{name}: full {r['full']['wall_s']:.1f} s, modal {r['modal']['wall_s']:.1f} s "
