@@ -102,8 +102,8 @@ def main():
     for spans in args.spans:
         line = line_for(spans)
         full = coupled(line, {}, args.speed)
-        fast = coupled(line, modal, args.speed)
         us_full = core_step_us(line, {}, args.speed)
+        fast = coupled(line, modal, args.speed)
         us_fast = core_step_us(line, modal, args.speed)
         m = fast["modal"]
         print(f"\n{spans} spans ({spans * 60} m): full {m['fe_dofs']} DOFs, modal {m['modes']} "
