@@ -102,37 +102,41 @@ def eigenmodes(K: sp.spmatrix, M: sp.spmatrix, omega2_max: float,
                                 "part of it is not held")
         return lam, Phi
     k = int(min(slice_modes, n - 2))
+    if k < 1:
+        raise DynamicsError(f"eigenmodes: a model of {n} DOFs is too small for the sliced solver")
     lams, vecs = [], []
     covered = 0.0  # every eigenvalue <= covered is in lams
-    shift, step = 0.0, None
-    while covered < omega2_max:
-        kk = min(k, n - 2)
-        w, V = sla.eigsh(K, k=kk, M=M, sigma=shift, which="LM")
+    shift = 0.0
+    for _ in range(100 + 20 * n // max(k, 1)):  # far more slices than a spectrum needs
+        if covered >= omega2_max:
+            break
+        w, V = sla.eigsh(K, k=k, M=M, sigma=shift, which="LM")
         order = np.argsort(w)
         w, V = w[order], V[:, order]
-        r = float(np.max(np.abs(w - shift)))
-        lo, hi = shift - r, shift + r
-        if lo > covered and covered > 0.0:  # a gap between the slices: move the shift down
-            step = 0.5 * (shift - covered)
-            shift = covered + step
+        r = float(np.max(np.abs(w - shift)))  # every eigenvalue within r of the shift is in w
+        if covered > 0.0 and shift - r > covered:  # a gap between the slices: shift down
+            shift = covered + 0.5 * (shift - covered)
             continue
-        inside = np.nonzero(w < hi)[0]  # strictly inside the complete interval (hi excluded)
-        top = w[inside]
-        if top.size >= 2:
-            cut = 0.5 * (top[-1] + top[-2])  # hand over in a gap, not at an eigenvalue
-        else:
-            cut = hi
-        if cut >= omega2_max:
-            cut = omega2_max
+        if w[-1] - shift >= r * (1.0 - 1e-12):
+            # the farthest found is above the shift: it may have an unfound twin at the same
+            # distance, so hand over in the gap below it
+            cut = 0.5 * (w[-1] + w[-2]) if w.size >= 2 else float(w[-1])
+        else:  # nothing unfound below shift + r: hand over between the last found and it
+            cut = 0.5 * (w[-1] + shift + r)
+        if cut <= covered:  # nothing new in this slice (a cluster below): look further up
+            shift = max(shift, float(w[-1])) + r
+            continue
+        cut = min(cut, omega2_max)
         take = (w > covered) & (w <= cut) if covered > 0.0 else (w <= cut)
         lams.append(w[take])
         vecs.append(V[:, take])
         covered = cut
         if len(w) < k:  # asked for all there are
             break
-        # next shift: so that its interval (about as wide as this one) starts just below `cut`
-        half = 0.5 * (w[-1] - w[0])
-        shift = cut + 0.9 * half
+        shift = cut + 0.9 * r  # its interval, about as wide as this one, starts below `cut`
+    else:
+        raise DynamicsError(f"eigenmodes: the sliced eigensolver did not reach "
+                            f"{math.sqrt(omega2_max) / (2 * math.pi):g} Hz")
     lam = np.concatenate(lams)
     Phi = np.concatenate(vecs, axis=1)
     order = np.argsort(lam)
