@@ -55,7 +55,7 @@ CONFIG_KEYS = {"line": "line", "presag_per_mille": "presag_per_mille",
                "contact_wire_tension": "contact_wire_tension_N",
                "messenger_wire_tension": "messenger_wire_tension_N",
                "element_length": "element_length_m", "time_step": "time_step_s",
-               "rho_inf": "rho_inf"}
+               "rho_inf": "rho_inf", "model": "model"}
 
 
 def _build_counts(resources: str | None) -> tuple[int, int]:
@@ -89,7 +89,7 @@ class Catenary(kit.Slave):
         self._params = {"line": "en50318-2002", "presag_from_line": True,
                         "presag_per_mille": 0.0, "contact_wire_tension": 0.0,
                         "messenger_wire_tension": 0.0, "element_length": 1.0,
-                        "time_step": 0.001, "rho_inf": 1.0}
+                        "time_step": 0.001, "rho_inf": 1.0, "model": "full"}
         self._stepper = None
         self._model_key = None  # the parameters the stepper was set up with
         self._start_key = None  # the inputs of the static start
@@ -125,6 +125,9 @@ class Catenary(kit.Slave):
         self._parameter(Real, "time_step", "Integration step; also the step the prediction "
                         "outputs (wire_height_free, compliance_j) are made for", unit="s",
                         min=0.0)
+        self._parameter(String, "model", "The catenary model: full (the finite-element "
+                        "reference) or modal (the fast path: taut modes below a cut-off, the "
+                        "droppers' release shapes, residual flexibility; docs/fast_catenary.md)")
         self._parameter(Real, "rho_inf", "Generalised-alpha spectral radius at infinite "
                         "frequency (1: trapezoidal rule, no numerical damping)", unit="1",
                         min=0.0, max=1.0)

@@ -41,7 +41,8 @@ def fmu_catenary_parameters(scenario: Scenario) -> dict[str, Any]:
         params.update(presag_from_line=False, presag_per_mille=cat["presag_per_mille"])
     for key, name in (("contact_wire_tension_N", "contact_wire_tension"),
                       ("messenger_wire_tension_N", "messenger_wire_tension"),
-                      ("element_length_m", "element_length"), ("rho_inf", "rho_inf")):
+                      ("element_length_m", "element_length"), ("rho_inf", "rho_inf"),
+                      ("model", "model")):
         if key in cat:
             params[name] = cat[key]
     return params

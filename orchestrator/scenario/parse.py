@@ -13,7 +13,8 @@ what was expected (`ScenarioError`).
                   map = { wire_height = "z_wire", ... }; parameters = { ... }; offset_m
     [run]         speed_km_h; start_m; one of end_m (where the leading pantograph stops),
                   length_m (the distance it runs) or end_time_s (the run's duration);
-                  time_step_s; element_length_m; rho_inf;
+                  time_step_s; element_length_m; rho_inf; catenary_model (full: the
+                  finite-element reference, modal: the fast path, docs/fast_catenary.md);
                   algorithm (auto | predicted-implicit | implicit | predicted-explicit |
                   jacobi | gauss-seidel | extrapolation)
     [evaluation]  spans = [5, 6] (1-based, inclusive); cutoff_hz = 20
@@ -77,8 +78,9 @@ class Scenario:
 _LINE_KEYS = {"preset", "file", "presag_per_mille", "contact_wire_tension_N",
               "messenger_wire_tension_N"}
 _RUN_KEYS = {"speed_km_h", "start_m", "end_m", "length_m", "end_time_s", "time_step_s",
-             "element_length_m", "rho_inf",
+             "element_length_m", "rho_inf", "catenary_model",
              "algorithm"}
+CATENARY_MODELS = ("full", "modal")  # the finite-element reference, the fast modal path
 ALGORITHM_NAMES = ("auto", "predicted-implicit", "implicit", "predicted-explicit", "jacobi",
                    "gauss-seidel", "extrapolation")
 _EVAL_KEYS = {"spans", "cutoff_hz"}
@@ -188,6 +190,11 @@ def parse_scenario(data: Mapping[str, Any], origin: str = "<memory>",
                                            default=DEFAULT_ELEMENT_LENGTH_M, positive=True)
     if "rho_inf" in run:
         catenary["rho_inf"] = number("run", run, "rho_inf", nonneg=True)
+    if "catenary_model" in run:
+        if run["catenary_model"] not in CATENARY_MODELS:
+            p.append(f"run.catenary_model: expected one of {', '.join(CATENARY_MODELS)}, got "
+                     f"{run['catenary_model']!r}")
+        catenary["model"] = run["catenary_model"]
     algorithm = run.get("algorithm", "auto")
     if algorithm not in ALGORITHM_NAMES:
         p.append(f"run.algorithm: expected one of {', '.join(ALGORITHM_NAMES)}, got "

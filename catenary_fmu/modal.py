@@ -1,0 +1,689 @@
+"""The catenary dynamics in modal coordinates: the fast path of `CatenaryDynamics` (issue 12).
+
+The full model (dynamics.py) integrates M u'' + C u' + K u = F_ext + (slack-dropper terms) with
+the generalised-alpha method on every finite-element DOF. Its all-taut part is linear with
+Rayleigh damping C = alpha M + beta K, so the mass-normalised eigenmodes Phi of (K, M),
+Phi^T M Phi = I, Phi^T K Phi = diag(omega^2), decouple it exactly:
+
+    eta_i'' + (alpha + beta omega_i^2) eta_i' + omega_i^2 eta_i = phi_i^T F_ext + (slack terms)
+
+with u = Phi eta (Facchinetti, Gasparetto & Bruni, Veh. Syst. Dyn. 51(4), 2013, for a
+hardware-in-the-loop catenary). The same generalised-alpha step applied mode by mode is the full
+model's step written in another basis: with every mode kept the two give the same numbers to
+round-off (tests/test_fast_catenary.py checks this). The fast path keeps only the modes below a
+cut-off frequency `cutoff_hz` (its one parameter, chosen by convergence: docs/fast_catenary.md),
+so a step costs O(modes) vector operations instead of a banded solve of every DOF; the
+droppers' elongation test costs O(droppers x modes), which grows with the square of the line
+length (docs/fast_catenary.md: not the length-independent cost issue 12 asks for).
+
+Two additions make the truncated basis give the full model's answers (measured, ibid.): the
+droppers' static release shapes K^-1 b_d appended to the modes (Rayleigh-Ritz; without them a
+slack dropper cannot let the contact wire part from the messenger), and the quasi-static
+residual flexibility of the left-out modes for the moving loads (at the load, the droppers and
+the steady arms), which makes the static deflection under a pantograph exact.
+
+Dropper slackening stays exact in form: a slack dropper removes N0_d + k_d b_d.u along b_d, in
+modal coordinates along bm_d = Phi^T b_d, applied as a low-rank (Woodbury) correction of the
+diagonal step matrix, as the full model does with its banded factor. The contact wire's height
+and velocity at x are the mode shapes interpolated at x with the elements' cubic Hermite
+functions (the full model's own interpolation).
+
+Modes: shift-invert Lanczos (scipy eigsh) over successive slices of the spectrum up to the
+cut-off, each slice accepting only the eigenvalues it has provably all of (the k nearest to its
+shift); dense LAPACK up to DENSE_MAX_DOFS. Cached on disk keyed by a hash of K, M, the rows kept
+and the cut-off (only the mode-shape rows the model reads: contact-wire DOFs, steady arms,
+dropper ends); see `cache_dir`.
+
+Same protocol as `CatenaryDynamics` (initialize, predict, commit, refine, step, wire_height,
+wire_velocity, support_uplift, get_state / set_state); the state's u, v, a are modal coordinates.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import math
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import scipy.linalg
+import scipy.sparse as sp
+import scipy.sparse.linalg as sla
+
+from .dynamics import (BandedCholesky, CatenaryDynamics, CatenaryState, DynamicsError,
+                       DynamicsOptions, DynamicSetup, Prediction)
+
+log = logging.getLogger(__name__)
+
+CACHE_VERSION = 2  # bump when what is cached or how it is computed changes
+DENSE_MAX_DOFS = 2500  # up to this size the dense generalised eigensolver is the faster one
+SLICE_MODES = 160
+STEP_REACH = 50.0  # decay lengths of S^-1 beyond which one step's compliance is zero (e^-50)  # eigenpairs per shift-invert slice: only the eigensolver's speed depends on it
+
+
+def cache_dir() -> Path | None:
+    """Where computed modes are kept: $OCL_COSIM_CACHE/modes, else ~/.cache/ocl-cosim/modes;
+    OCL_COSIM_CACHE=off disables the cache."""
+    root = os.environ.get("OCL_COSIM_CACHE")
+    if root is not None and root.strip().lower() in ("off", "0", "none", ""):
+        return None
+    base = Path(root) if root else Path.home() / ".cache" / "ocl-cosim"
+    return base / "modes"
+
+
+def _matrix_digest(h, A: sp.spmatrix) -> None:
+    A = sp.csr_matrix(A)
+    A.sort_indices()
+    for arr in (np.asarray(A.shape), A.indptr, A.indices, A.data):
+        h.update(np.ascontiguousarray(arr).tobytes())
+
+
+def eigenmodes(K: sp.spmatrix, M: sp.spmatrix, omega2_max: float,
+               slice_modes: int = SLICE_MODES,
+               dense_max_dofs: int = DENSE_MAX_DOFS) -> tuple[np.ndarray, np.ndarray]:
+    """(omega^2 ascending, Phi mass-normalised) of every mode of K phi = omega^2 M phi with
+    omega^2 <= omega2_max. K must be positive definite (a held structure).
+
+    Spectrum slicing: shift-invert Lanczos at a shift s returns the k eigenvalues nearest s, so
+    it has all of them in [s - r, s + r] (r: the distance of the farthest). Slices start at 0 and
+    move up; a slice whose interval leaves a gap above the part already covered is retried
+    with a nearer shift; each slice hands over at the middle of a gap between two of its
+    eigenvalues, so that no eigenvalue is taken twice or missed."""
+    K, M = sp.csc_matrix(K), sp.csc_matrix(M)
+    n = K.shape[0]
+    if n <= dense_max_dofs:  # small models: LAPACK on the dense pencil, every mode if asked
+        lam, Phi = scipy.linalg.eigh(K.toarray(), M.toarray(), subset_by_value=(-np.inf,
+                                                                               omega2_max))
+        if lam.size and lam[0] <= 0:
+            raise DynamicsError("the catenary has a mode of zero or negative stiffness: some "
+                                "part of it is not held")
+        return lam, Phi
+    k = int(min(slice_modes, n - 2))
+    if k < 1:
+        raise DynamicsError(f"eigenmodes: a model of {n} DOFs is too small for the sliced solver")
+    lams, vecs = [], []
+    covered = 0.0  # every eigenvalue <= covered is in lams
+    shift = 0.0
+    for _ in range(100 + 20 * n // max(k, 1)):  # far more slices than a spectrum needs
+        if covered >= omega2_max:
+            break
+        w, V = sla.eigsh(K, k=k, M=M, sigma=shift, which="LM")
+        order = np.argsort(w)
+        w, V = w[order], V[:, order]
+        r = float(np.max(np.abs(w - shift)))  # every eigenvalue within r of the shift is in w
+        if covered > 0.0 and shift - r > covered:  # a gap between the slices: shift down
+            shift = covered + 0.5 * (shift - covered)
+            continue
+        if w[-1] - shift >= r * (1.0 - 1e-12):
+            # the farthest found is above the shift: it may have an unfound twin at the same
+            # distance, so hand over in the gap below it
+            cut = 0.5 * (w[-1] + w[-2]) if w.size >= 2 else float(w[-1])
+        else:  # nothing unfound below shift + r: hand over between the last found and it
+            cut = 0.5 * (w[-1] + shift + r)
+        if cut <= covered:  # nothing new in this slice (a cluster below): look further up
+            shift = max(shift, float(w[-1])) + r
+            continue
+        cut = min(cut, omega2_max)
+        take = (w > covered) & (w <= cut) if covered > 0.0 else (w <= cut)
+        lams.append(w[take])
+        vecs.append(V[:, take])
+        covered = cut
+        if len(w) < k:  # asked for all there are
+            break
+        shift = cut + 0.9 * r  # its interval, about as wide as this one, starts below `cut`
+    else:
+        raise DynamicsError(f"eigenmodes: the sliced eigensolver did not reach "
+                            f"{math.sqrt(omega2_max) / (2 * math.pi):g} Hz")
+    lam = np.concatenate(lams)
+    Phi = np.concatenate(vecs, axis=1)
+    order = np.argsort(lam)
+    lam, Phi = lam[order], Phi[:, order]
+    if lam.size and lam[0] <= 0:
+        raise DynamicsError("the catenary has a mode of zero or negative stiffness: some part "
+                            "of it is not held")
+    # eigsh returns M-orthonormal vectors per slice; normalise again for the other slices
+    norms = np.sqrt(np.einsum("ij,ij->j", Phi, M @ Phi))
+    return lam, Phi / norms
+
+
+@dataclass
+class _ModalOperator:
+    """What depends on the step length dt, per mode: the diagonal step matrix and the
+    coefficients of the predictors and the right-hand side."""
+
+    dt: float
+    s_inv: np.ndarray  # 1 / (c_m + c_k omega^2)
+    Z: np.ndarray  # S^-1 Bm, (m, D)
+    BtZ: np.ndarray  # Bm^T S^-1 Bm, (D, D)
+    d_slack: np.ndarray  # (1 - a_f) beta dt^2 k_d: the Woodbury weights
+    # S^-1 [- a_m a - C v_c - K u_c] = pu * u + pv * v + pa * a
+    pu: np.ndarray
+    pv: np.ndarray
+    pa: np.ndarray
+    s_inv_af: np.ndarray  # a_f S^-1: the start loads
+    s_inv_1af: np.ndarray  # (1 - a_f) S^-1: the end loads
+    # predictors u_hat = u + uh_v v + uh_a a, v_hat = v + vh_a a
+    uh_v: float
+    uh_a: float
+    vh_a: float
+    bt_unit: np.ndarray  # beta dt^2 Bm^T (1 - a_f) S^-1 phi_j for each contact-wire DOF j (C+1, D)
+    slack_sets: dict
+    A3: np.ndarray  # [u_hat; v_hat; 0] = A3 @ [u; v; a]
+    PX: np.ndarray  # (3, m): a0 = sum_k PX[k] X[k] (+ start loads)
+    cvec: np.ndarray  # (3, 1): [u; v; a]_end = [u_hat; v_hat; 0] + cvec a_end
+    bdt2: float
+    gdt: float
+    reach_per_c: float  # sqrt(c_k / c_m): the decay length of S^-1 per unit wave speed
+
+
+@dataclass
+class _At:
+    """The loads' positions: element, Hermite coefficients, mode shapes there (P, m), static
+    heights, residual flexibilities (among the loads, to the droppers, to the steady arms), and
+    per step length the unit-load responses of the all-taut step."""
+
+    x: np.ndarray
+    e: np.ndarray
+    coef: np.ndarray
+    phi: np.ndarray
+    static: np.ndarray
+    R: np.ndarray
+    Rb: np.ndarray
+    Rs: np.ndarray
+    per_dt: dict
+
+
+class ModalCatenaryDynamics(CatenaryDynamics):
+    """`CatenaryDynamics` with the modes of (K, M) below `cutoff_hz` as its coordinates."""
+
+    def __init__(self, setup: DynamicSetup, options: DynamicsOptions = DynamicsOptions(),
+                 cutoff_hz: float = 120.0, use_cache: bool = True):
+        super().__init__(setup, options)
+        if not (cutoff_hz > 0 and math.isfinite(cutoff_hz)):
+            raise DynamicsError(f"cutoff_hz: expected a positive frequency, got {cutoff_hz!r}")
+        self.cutoff_hz = float(cutoff_hz)
+        n = self.free.size
+        # the rows of Phi the model reads: contact-wire element DOFs, steady arms, dropper ends
+        rows = [self._cw_red.ravel(), self._support_red, self._b_idx.ravel()]
+        rows = np.unique(np.concatenate([r[r >= 0] for r in rows]))
+        t0 = time.perf_counter()
+        omega2, Phi_rows, source = self._modes(rows, use_cache)
+        self.mode_time_s = time.perf_counter() - t0
+        self.mode_source = source
+        self.omega2 = omega2
+        m = omega2.size
+        self.n_modes = m
+        # Phi rows addressed by reduced DOF: row n (the extra zero row) stands for a fixed DOF
+        where = np.full(n + 1, -1)
+        where[rows] = np.arange(rows.size)
+        ext = np.vstack([Phi_rows, np.zeros((1, m))])
+        where[where < 0] = rows.size
+        self._where = where  # reduced DOF (or -1 -> n) -> row of ext
+        self._Phi = ext
+        self._cw_rows = where[np.where(self._cw_red >= 0, self._cw_red, n)]  # (E, 4)
+        self._sup_Phi = ext[where[np.where(self._support_red >= 0, self._support_red, n)]]
+        # droppers in modal coordinates: bm_d = Phi^T b_d, kept as (D, m) rows and (m, D)
+        b_rows = where[np.where(self._b_idx >= 0, self._b_idx, n)]
+        self.BmT = np.ascontiguousarray(np.einsum("dj,djm->dm", self._b_val, ext[b_rows]))
+        self.Bm = np.ascontiguousarray(self.BmT.T)
+        self._mops: dict[float, _ModalOperator] = {}
+        self._at_cache: dict[bytes, _At] = {}
+        self._el_cache: dict[int, tuple] = {}
+        # the load wire's wave speed, for the reach of one step's compliance (_unit)
+        w = self._s.wires[setup.load_wire]
+        tension = float(np.median(np.abs(self._axial[w.name].N)))
+        self._wave_speed = math.sqrt(tension / w.mass_per_m)
+        t1 = time.perf_counter()
+        self._cached_residual_flexibility()
+        self.residual_time_s = time.perf_counter() - t1
+        self.setup_time_s = time.perf_counter() - t0
+
+    @classmethod
+    def from_statics(cls, statics, options: DynamicsOptions = DynamicsOptions(),
+                     cutoff_hz: float = 120.0, use_cache: bool = True):
+        m = statics.model
+        from .catenary import CW
+        setup = DynamicSetup(structure=statics.structure, q=statics.q, L0=statics.L0,
+                             alpha_per_s=statics.line.damping.alpha_per_s,
+                             beta_s=statics.line.damping.beta_s, load_wire=CW, node_x=m.x,
+                             support_dofs=m.dof(CW, m.support_index, m.z))
+        return cls(setup, options, cutoff_hz=cutoff_hz, use_cache=use_cache)
+
+    # --- modes ---------------------------------------------------------------------------------
+    def _modes(self, rows: np.ndarray, use_cache: bool):
+        omega2_max = (2 * math.pi * self.cutoff_hz) ** 2
+        h = hashlib.sha256()
+        h.update(f"ocl-cosim modes v{CACHE_VERSION} cutoff {self.cutoff_hz!r}".encode())
+        _matrix_digest(h, self.K)
+        _matrix_digest(h, self.M)
+        h.update(rows.tobytes())
+        key = h.hexdigest()[:32]
+        folder = cache_dir() if use_cache else None
+        path = folder / f"{key}.npz" if folder is not None else None
+        self._cache_path = path
+        if path is not None and path.is_file():
+            try:
+                with np.load(path, allow_pickle=False) as z:
+                    if np.array_equal(z["rows"], rows):
+                        return z["omega2"].copy(), z["phi_rows"].copy(), f"cache {path}"
+            except (OSError, ValueError, KeyError) as exc:
+                log.warning("ignoring unreadable mode cache %s (%s)", path, exc)
+        omega2, Phi = eigenmodes(self.K, self.M, omega2_max)
+        omega2, Phi = self._augment(omega2, Phi)
+        phi_rows = np.ascontiguousarray(Phi[rows])
+        if path is not None:
+            try:
+                folder.mkdir(parents=True, exist_ok=True)
+                tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
+                np.savez(tmp, omega2=omega2, phi_rows=phi_rows, rows=rows)
+                os.replace(tmp, path)
+            except OSError as exc:  # a read-only or full disk: compute again next time
+                log.warning("could not write the mode cache %s (%s)", path, exc)
+        return omega2, phi_rows, "computed"
+
+    def _cached_residual_flexibility(self) -> None:
+        """The residual flexibility, read from beside the cached modes when there (it follows
+        from K and the modes, so the modes' key is its key), else computed and stored."""
+        path = self._cache_path
+        rpath = path.with_name(path.stem + ".residual.npz") if path is not None else None
+        if rpath is not None and rpath.is_file():
+            try:
+                with np.load(rpath, allow_pickle=False) as z:
+                    R_el, Rb, Rs = z["R_el"].copy(), z["Rb"].copy(), z["Rs"].copy()
+                if R_el.shape == (self._cw_red.shape[0], 4, 4) and Rb.shape[1] == self.k_d.size:
+                    self._residual_flexibility(compute=False)
+                    self._R_el, self._Rb, self._Rs = R_el, Rb, Rs
+                    return
+            except (OSError, ValueError, KeyError) as exc:
+                log.warning("ignoring unreadable residual cache %s (%s)", rpath, exc)
+        self._residual_flexibility()
+        if rpath is not None:
+            try:
+                tmp = rpath.with_suffix(f".{os.getpid()}.tmp.npz")
+                np.savez(tmp, R_el=self._R_el, Rb=self._Rb, Rs=self._Rs)
+                os.replace(tmp, rpath)
+            except OSError as exc:
+                log.warning("could not write the residual cache %s (%s)", rpath, exc)
+
+    def _residual_flexibility(self, compute: bool = True) -> None:
+        """The static correction of the truncated modes for the moving loads (Dickens & al.'s
+        modal truncation augmentation in its quasi-static form): the modes left out respond to a
+        load far below their frequencies, i.e. statically, with the residual flexibility
+        R = K^-1 - Phi diag(omega^-2) Phi^T. Kept for loads on the contact wire, read at the
+        same element (the wire under a load), at the dropper elongations and at the steady
+        arms; R is local (it is made of short waves), so loads in different elements do not see
+        each other's residual (docs/fast_catenary.md measures how small that is)."""
+        n = self.free.size
+        cw = np.unique(self._cw_red[self._cw_red >= 0])  # contact-wire DOFs loads act on
+        cpos = np.full(n + 1, cw.size)  # reduced DOF -> position in cw (fixed -> the zero row)
+        cpos[cw] = np.arange(cw.size)
+        E = self._cw_red.shape[0]
+        el_cols = cpos[np.where(self._cw_red >= 0, self._cw_red, n)]  # (E, 4) column positions
+        self._el_cols = el_cols
+        self._P_cw = self._Phi[self._where[np.concatenate([cw, [n]])]]  # (C + 1, m), row C: 0
+        if not compute:  # only the index tables (the flexibilities come from the cache)
+            return
+        R_el = np.zeros((E, 4, 4))
+        Rb = np.zeros((cw.size + 1, self.k_d.size))
+        Rs = np.zeros((cw.size + 1, self._support_red.size))
+        lu = BandedCholesky(self.K)
+        cw_red = self._cw_red
+        el_cols = cpos[np.where(cw_red >= 0, cw_red, n)]  # (E, 4) column positions
+        sup = np.where(self._support_red >= 0, self._support_red, 0)
+        sup_ok = self._support_red >= 0
+        chunk = 512
+        for c0 in range(0, cw.size, chunk):
+            cols = cw[c0:c0 + chunk]
+            rhs = np.zeros((n, cols.size), order="F")
+            rhs[cols, np.arange(cols.size)] = 1.0
+            X = lu.solve(rhs)  # K^-1 columns at these contact-wire DOFs
+            X = np.vstack([X, np.zeros((1, cols.size))])  # row n: a fixed DOF
+            Rb[c0:c0 + cols.size] = np.einsum("dk,dkj->jd", self._b_val,
+                                              X[np.where(self._b_idx >= 0, self._b_idx, n)])
+            Rs[c0:c0 + cols.size] = (X[sup] * sup_ok[:, None]).T
+            for b in range(4):  # element blocks whose column b falls in this chunk
+                j = el_cols[:, b]
+                hit = (j >= c0) & (j < c0 + cols.size)
+                rows = np.where(cw_red[hit] >= 0, cw_red[hit], n)  # (h, 4)
+                R_el[hit, :, b] = X[rows, (j[hit] - c0)[:, None]]
+        # minus what the kept modes already give statically
+        inv = 1.0 / self.omega2
+        P_cw = self._Phi[self._where[np.concatenate([cw, [n]])]]  # (C + 1, m)
+        P_el = self._Phi[self._cw_rows]  # (E, 4, m)
+        R_el -= np.einsum("eam,ebm->eab", P_el * inv, P_el)
+        Rb -= (P_cw * inv) @ self.Bm
+        Rs -= (P_cw * inv) @ self._sup_Phi.T
+        Rb[-1] = 0.0
+        Rs[-1] = 0.0
+        self._R_el, self._Rb, self._Rs, self._el_cols = R_el, Rb, Rs, el_cols
+        self._P_cw = P_cw  # mode shapes at the contact-wire DOFs (row C: a fixed DOF, zeros)
+
+    def _residual_at(self, x):
+        """At load points x: (R (P, P) among them, dropper elongations per unit load (D, P),
+        steady-arm uplift per unit load (S, P))."""
+        at = self._at(x)
+        return at.R, at.Rb, at.Rs
+
+    def _element(self, k: int):
+        """Contiguous copies of one contact-wire element's rows (mode shapes (4, m), residual
+        to the droppers (4, D) and steady arms (4, S), its residual block (4, 4)), kept for the
+        last few elements: a load stays on an element for many steps."""
+        hit = self._el_cache.get(k)
+        if hit is None:
+            cols = self._el_cols[k]
+            hit = (np.ascontiguousarray(self._Phi[self._cw_rows[k]]),
+                   np.ascontiguousarray(self._Rb[cols]), np.ascontiguousarray(self._Rs[cols]),
+                   self._R_el[k])
+            if len(self._el_cache) > 16:
+                self._el_cache.clear()
+            self._el_cache[k] = hit
+        return hit
+
+    def _at(self, x) -> "_At":
+        """Everything that depends on the load positions only, cached for the last few."""
+        x = np.atleast_1d(np.asarray(x, float))
+        key = x.tobytes()
+        hit = self._at_cache.get(key)
+        if hit is not None:
+            return hit
+        e, coef = self._locate_uncached(x)
+        blocks = [self._element(k) for k in e.tolist()]
+        phi = np.stack([c @ blk[0] for c, blk in zip(coef, blocks)])  # (P, m)
+        static = (coef * self.setup.q[self._cw_full[e]]).sum(axis=1)
+        Rc = np.stack([blk[3] @ c for c, blk in zip(coef, blocks)])  # (P, 4): R_e coef
+        R = (coef @ Rc.T) * (e[:, None] == e[None, :])  # loads in one element only
+        Rb = np.stack([c @ blk[1] for c, blk in zip(coef, blocks)], axis=1)  # (D, P)
+        Rs = np.stack([c @ blk[2] for c, blk in zip(coef, blocks)], axis=1)  # (S, P)
+        out = _At(x=x.copy(), e=e, coef=coef, phi=phi, static=static, R=R, Rb=Rb, Rs=Rs, per_dt={})
+        if len(self._at_cache) > 8:
+            self._at_cache.clear()
+        self._at_cache[key] = out
+        return out
+
+    def _augment(self, omega2, Phi):
+        """The modes plus the droppers' static release shapes (modal truncation augmentation):
+        a slack dropper lets the contact wire move apart from the messenger, a local shape the
+        taut modes below the cut-off cannot make (in them every dropper is a nearly rigid link).
+        The static responses K^-1 b_d to each dropper's force pair, made M-orthogonal to the
+        modes (then also K-orthogonal, the modes being exact), are diagonalised among
+        themselves (Rayleigh-Ritz): D more coordinates that keep the system diagonal, and a
+        dropper's release is represented exactly in statics."""
+        D = self.k_d.size
+        if D == 0 or omega2.size >= self.free.size:
+            return omega2, Phi
+        Psi = BandedCholesky(self.K).solve(np.asfortranarray(self.B.toarray()))
+        Psi -= Phi @ (Phi.T @ (self.M @ Psi))
+        Psi -= Phi @ (Phi.T @ (self.M @ Psi))  # twice: orthogonal to round-off
+        Kp = Psi.T @ (self.K @ Psi)
+        Mp = Psi.T @ (self.M @ Psi)
+        w, X = scipy.linalg.eigh(0.5 * (Kp + Kp.T), 0.5 * (Mp + Mp.T))
+        V = Psi @ X
+        omega2 = np.concatenate([omega2, w])
+        Phi = np.concatenate([Phi, V], axis=1)
+        order = np.argsort(omega2)
+        return omega2[order], Phi[:, order]
+
+    # --- set-up --------------------------------------------------------------------------------
+    @property
+    def n_dofs(self) -> int:
+        """Size of the state vectors (the number of modes)."""
+        return self.omega2.size
+
+    @property
+    def n_fe_dofs(self) -> int:
+        return self.free.size
+
+    def operator(self, dt: float) -> _ModalOperator:
+        key = round(dt, 15)
+        op = self._mops.get(key)
+        if op is None:
+            am, af, g, b = self.am, self.af, self.gamma, self.nb
+            w2 = self.omega2
+            c = self.alpha + self.beta * w2  # modal damping (Rayleigh)
+            s_inv = 1.0 / ((1 - am) + (1 - af) * g * dt * c + (1 - af) * b * dt * dt * w2)
+            Z = self.Bm * s_inv[:, None]
+            # -a_m a - c v_c - w2 u_c with u_c = u + (1-af) dt v + (1-af) dt^2 (1/2 - b) a,
+            # v_c = v + (1-af) dt (1-g) a
+            pu = -w2 * s_inv
+            pv = -(c + w2 * (1 - af) * dt) * s_inv
+            pa = -(am + c * (1 - af) * dt * (1 - g) + w2 * (1 - af) * dt * dt * (0.5 - b)) * s_inv
+            op = _ModalOperator(dt=dt, s_inv=s_inv, Z=Z, BtZ=self.BmT @ Z,
+                                d_slack=(1 - af) * b * dt * dt * self.k_d, pu=pu, pv=pv, pa=pa,
+                                s_inv_af=af * s_inv, s_inv_1af=(1 - af) * s_inv,
+                                uh_v=dt, uh_a=dt * dt * (0.5 - b), vh_a=dt * (1 - g),
+                                bt_unit=self._P_cw @ (Z * ((1 - af) * b * dt * dt)),
+                                slack_sets={},
+                                A3=np.array([[1.0, dt, dt * dt * (0.5 - b)],
+                                             [0.0, 1.0, dt * (1 - g)], [0.0, 0.0, 0.0]]),
+                                PX=np.stack([pu, pv, pa]),
+                                cvec=np.array([[b * dt * dt], [g * dt], [1.0]]),
+                                bdt2=b * dt * dt, gdt=g * dt,
+                                reach_per_c=math.sqrt(
+                                    (1 - af) * (g * dt * self.beta + b * dt * dt)
+                                    / ((1 - am) + (1 - af) * g * dt * self.alpha)))
+            self._mops[key] = op
+        return op
+
+    def _phi_at(self, x) -> tuple[np.ndarray, np.ndarray]:
+        """(phi (P, m): the mode shapes' contact-wire heights at x, static heights (P,))."""
+        at = self._at(x)
+        return at.phi, at.static
+
+    def load_vector(self, x, f) -> np.ndarray:
+        """Vertical point forces f at x on the contact wire as modal forces Phi^T F."""
+        phi, _ = self._phi_at(x)
+        return np.asarray(f, float) @ phi
+
+    # --- droppers in modal coordinates (used by the inherited Woodbury helpers) ----------------
+    def _bt(self, y: np.ndarray, idx=None) -> np.ndarray:
+        B = self.BmT if idx is None else self.BmT[idx]
+        return B @ y
+
+    def _b(self, idx, weights: np.ndarray) -> np.ndarray:
+        return self.Bm[:, idx] @ weights
+
+    # --- state ---------------------------------------------------------------------------------
+    def initialize(self, x=(), f=()) -> None:
+        """Static equilibrium of the modal model under forces f at x, droppers slackened where
+        the load compresses them (the same active-set iteration as the full model)."""
+        m = self.n_dofs
+        x = np.atleast_1d(np.asarray(x, float))
+        f = np.atleast_1d(np.asarray(f, float))
+        F = self.load_vector(x, f) if x.size else np.zeros(m)
+        res = self._residual_at(x)[1] @ f if x.size else 0.0  # residual dropper elongations
+        inv = 1.0 / self.omega2
+        Zk = self.Bm * inv[:, None]
+        BtZ = self.BmT @ Zk
+        slack = np.zeros(self.k_d.size, bool)
+        for _ in range(self.options.max_active_set_iterations):
+            idx = np.nonzero(slack)[0]
+            y = inv * (F + self._b(idx, self.N0[idx]))
+            u = self._woodbury(y, Zk, BtZ, self.k_d, slack)
+            new = self.N0 + self.k_d * (self._bt(u) + res) < 0.0
+            if np.array_equal(new, slack):
+                break
+            slack = new
+        zeros = np.zeros(m)
+        self._state = CatenaryState(time=0.0, u=u, v=zeros.copy(), a=zeros.copy(), slack=slack,
+                                    load_x=x.copy(), load_f=f.copy())
+        self._last = (x, f)
+        self._base = None
+
+    def _next_state(self, st, dt, u1, v1, a1, slack, x1, f1) -> CatenaryState:
+        return CatenaryState(time=st.time + dt, u=u1, v=v1, a=a1, slack=slack, load_x=x1,
+                             load_f=f1)
+
+    # --- outputs -------------------------------------------------------------------------------
+    def wire_height(self, x) -> np.ndarray:
+        """Contact-wire height at x: modes, plus the static correction of the loads of the last
+        step where x lies in a loaded element."""
+        st = self._require()
+        x = np.atleast_1d(np.asarray(x, float))
+        phi, static = self._phi_at(x)
+        out = static + phi @ st.u
+        if st.load_x.size and np.any(st.load_f):
+            e, coef = self._locate(x)
+            el, cl = self._locate(st.load_x)
+            same = e[:, None] == el[None, :]
+            if same.any():
+                R = np.einsum("pa,pab,qb->pq", coef, self._R_el[e], cl) * same
+                out = out + R @ st.load_f
+        return out
+
+    def wire_velocity(self, x) -> np.ndarray:
+        """Vertical velocity of the contact wire at x: the modes' (the static correction's rate
+        is left out: it does not enter the pantograph's force, seed Eq. 11 has no contact
+        damping)."""
+        phi, _ = self._phi_at(x)
+        return phi @ self._require().v
+
+    def support_uplift(self) -> np.ndarray:
+        st = self._require()
+        out = self._sup_Phi @ st.u
+        if st.load_x.size and np.any(st.load_f):
+            out = out + self._residual_at(st.load_x)[2] @ st.load_f
+        return out
+
+    def dropper_forces(self) -> np.ndarray:
+        st = self._require()
+        bt = self._bt(st.u)
+        if st.load_x.size:
+            bt = bt + self._residual_at(st.load_x)[1] @ st.load_f
+        return np.where(st.slack, 0.0, self.N0 + self.k_d * bt)
+
+    # --- stepping ------------------------------------------------------------------------------
+    def predict(self, dt: float, x1, f0, x0=None, loaded=None) -> Prediction:
+        """As `CatenaryDynamics.predict`. The state is handled as one (3, m) array [u; v; a]:
+        the predictors, the free end state and the committed state are a few operations on it."""
+        if not (dt > 0 and math.isfinite(dt)):
+            raise DynamicsError(f"step: expected a positive step length, got {dt!r}")
+        st = self._require()
+        x1 = np.atleast_1d(np.asarray(x1, float))
+        f0 = np.atleast_1d(np.asarray(f0, float))
+        x0 = self._last[0] if x0 is None else np.atleast_1d(np.asarray(x0, float))
+        if x0.shape != x1.shape:
+            x0 = x1
+        op = self.operator(dt)
+        loaded = np.ones(x1.size, bool) if loaded is None else np.asarray(loaded, bool)
+        Hx, Xf, at1, unit = self._base_solve(st, op, x0, x1, f0, loaded)
+        Za, G, H, btZa = unit
+        slack = st.slack
+        if slack.any():
+            Zs, W, BmTs, N0s, kds, BtZs = self._slack_operator(op, slack)
+            u_c = Hx[0] + self.af * (st.u - Hx[0])  # (1 - a_f) u_hat + a_f u
+            c0 = N0s + kds * (BmTs @ u_c)  # the slack droppers' forces at u_c, removed
+            Y = np.empty((Za.shape[0], 1 + Za.shape[1]))
+            Y[:, 0] = Xf[2] + Zs @ c0
+            Y[:, 1:] = Za
+            corr = W @ (BmTs @ Y)
+            Y += Zs @ corr  # Woodbury: the slack droppers' stiffness removed
+            bt_free = self.BmT @ Xf[0]  # all taut, then the slack corrections (B^T Z_s known)
+            Za = Y[:, 1:]
+            Xf = Hx + op.cvec * Y[:, 0]
+            bt_free = bt_free + op.bdt2 * (BtZs @ (c0 + corr[:, 0]))
+            btZa = btZa + op.bdt2 * (BtZs @ corr[:, 1:])
+            phiZa = (at1.phi @ Za) * self._unit(op, at1, loaded)[5]  # loads far apart: 0
+            G, H = op.bdt2 * phiZa + at1.R * loaded, op.gdt * phiZa
+        else:
+            bt_free = self.BmT @ Xf[0]
+        wv = at1.phi @ Xf[:2].T  # (P, 2): heights and velocities of the free end state
+        return Prediction(dt=dt, x1=x1, w_free=at1.static + wv[:, 0], v_free=wv[:, 1], G=G,
+                          H=H, _parts=(st, Xf, None, None, Za, x1, bt_free, btZa))
+
+    def _stacked(self, st) -> np.ndarray:
+        """The state as one (3, m) array (a view when the state was made by commit)."""
+        X = st.u.base
+        if X is not None and X.shape == (3, self.n_dofs) and st.v.base is X and st.a.base is X:
+            return X
+        return np.stack([st.u, st.v, st.a])
+
+    def _slack_operator(self, op, slack):
+        """(Z_s, (diag(1/w_s) - B_s^T Z_s)^-1, B_s^T, N0_s, k_s, B^T Z_s) of a set of slack droppers,
+        cached per step length: a set usually lasts many steps."""
+        key = slack.tobytes()
+        hit = op.slack_sets.get(key)
+        if hit is None:
+            idx = np.nonzero(slack)[0]
+            Zs = np.ascontiguousarray(op.Z[:, idx])
+            small = np.diag(1.0 / op.d_slack[idx]) - op.BtZ[np.ix_(idx, idx)]
+            hit = (Zs, np.linalg.inv(small), np.ascontiguousarray(self.BmT[idx]),
+                   self.N0[idx], self.k_d[idx], np.ascontiguousarray(op.BtZ[:, idx]))
+            if len(op.slack_sets) > 64:
+                op.slack_sets.clear()
+            op.slack_sets[key] = hit
+        return hit
+
+    def commit(self, pred: Prediction, f1, force: bool = False) -> bool:
+        """As `CatenaryDynamics.commit` (one slack test instead of two)."""
+        st = pred._parts[0]
+        if st is not self._state:
+            raise DynamicsError("commit() of a prediction made from another state")
+        f1 = np.atleast_1d(np.asarray(f1, float))
+        _, Xf, _, _, Za, x1, bt_free, btZa = pred._parts
+        slack = self.N0 + self.k_d * (bt_free + btZa @ f1) < 0.0
+        if not force and not np.array_equal(slack, st.slack):
+            self._state = CatenaryState(time=st.time, u=st.u, v=st.v, a=st.a, slack=slack,
+                                        load_x=st.load_x, load_f=st.load_f)
+            return False
+        X1 = Xf + self.operator(pred.dt).cvec * (Za @ f1)
+        self._state = CatenaryState(time=st.time + pred.dt, u=X1[0], v=X1[1], a=X1[2],
+                                    slack=slack, load_x=x1, load_f=f1)
+        self._last = (x1, f1)
+        return True
+
+    def _end_state(self, pred: Prediction, f1: np.ndarray):
+        _, Xf, _, _, Za, *_ = pred._parts
+        X1 = Xf + self.operator(pred.dt).cvec * (Za @ f1)
+        return X1[0], X1[1], X1[2], self._slack_after(pred, f1)
+
+    def _base_solve(self, st, op, x0, x1, f0, loaded):
+        """The slack-independent part of a step (cached for the active-set iterations): the
+        predictors Hx = [u_hat; v_hat; 0], the free end state Xf = [u_free; v_free; a0] (all
+        taut, no end load) and the responses to unit end loads (these depend on the positions
+        only: cached with them)."""
+        key = (op.dt, x0.tobytes(), x1.tobytes(), f0.tobytes(), loaded.tobytes())
+        cached = self._base
+        if cached is not None and cached[1] == key and (
+                cached[0] is st or (np.array_equal(cached[0].u, st.u)
+                                    and np.array_equal(cached[0].v, st.v)
+                                    and np.array_equal(cached[0].a, st.a))):
+            return cached[2]
+        X = self._stacked(st)
+        Hx = op.A3 @ X
+        a0 = np.einsum("km,km->m", op.PX, X)
+        if self.af != 0.0 and np.any(f0):
+            a0 += f0 @ self._unit(op, self._at(x0), loaded)[4]
+        Xf = Hx + op.cvec * a0
+        at1 = self._at(x1)
+        out = (Hx, Xf, at1, self._unit(op, at1, loaded)[:4])
+        self._base = (st, key, out)
+        return out
+
+    def _unit(self, op, at, loaded):
+        """Per step length at load positions: (Za (m, P) end-load accelerations, G, H, the
+        droppers' elongations per unit end load, a_f S^-1 phi (P, m) for the start loads,
+        which loads are near enough to couple within a step (P, P))."""
+        lkey = (op.dt, loaded.tobytes())
+        unit = at.per_dt.get(lkey)
+        if unit is None:
+            Za = np.zeros((self.n_dofs, at.e.size))
+            Za[:, loaded] = op.s_inv_1af[:, None] * at.phi[loaded].T
+            phiZa = at.phi @ Za
+            cols = self._el_cols[at.e]  # B^T of the unit responses from the per-DOF table
+            btZa = (np.matmul(at.coef[:, None, :], op.bt_unit[cols])[:, 0, :].T
+                    + at.Rb) * loaded
+            # One step's compliance between loads far apart is zero: in the full model S^-1
+            # decays along the wire over l = c sqrt(c_k / c_m) (7 cm at 1 ms), so loads more
+            # than STEP_REACH l (and one element) apart do not couple within a step; the
+            # truncated modal sum leaves ~1e-10 m/N there, a spurious coupling that the
+            # contact solve's brackets do not tolerate.
+            reach = STEP_REACH * op.reach_per_c * self._wave_speed + 1.0
+            near = np.abs(at.x[:, None] - at.x[None, :]) <= reach
+            phiZa = phiZa * near
+            unit = (Za, op.bdt2 * phiZa + at.R * loaded, op.gdt * phiZa, btZa,
+                    at.phi * op.s_inv_af, near)
+            at.per_dt[lkey] = unit
+        return unit
