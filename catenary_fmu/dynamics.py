@@ -373,11 +373,9 @@ class CatenaryDynamics:
                 if self.commit(self.predict(h, xb, fa, xa), fb, force=k == tries - 1):
                     break
 
-    def predict(self, dt: float, x1, f0, x0=None, loaded=None) -> Prediction:
-        """One integration step's response to its end forces, with the loads going from x0 (the
-        last positions if None) with forces f0 to x1 with forces f1 still unknown. `loaded`
-        (bool per load, default all) marks the loads that may carry an end force: the others
-        get no compliance column (saves a solve each) and must end the step with zero force."""
+    def _step_inputs(self, dt: float, x1, f0, x0):
+        """(state, x1, f0, x0) of a step, checked and as arrays; x0 None: the last positions
+        (and x1 when their count differs)."""
         if not (dt > 0 and math.isfinite(dt)):
             raise DynamicsError(f"step: expected a positive step length, got {dt!r}")
         st = self._require()
@@ -386,6 +384,14 @@ class CatenaryDynamics:
         x0 = self._last[0] if x0 is None else np.atleast_1d(np.asarray(x0, float))
         if x0.shape != x1.shape:
             x0 = x1
+        return st, x1, f0, x0
+
+    def predict(self, dt: float, x1, f0, x0=None, loaded=None) -> Prediction:
+        """One integration step's response to its end forces, with the loads going from x0 (the
+        last positions if None) with forces f0 to x1 with forces f1 still unknown. `loaded`
+        (bool per load, default all) marks the loads that may carry an end force: the others
+        get no compliance column (saves a solve each) and must end the step with zero force."""
+        st, x1, f0, x0 = self._step_inputs(dt, x1, f0, x0)
         op = self.operator(dt)
         g, b = self.gamma, self.nb
         loaded = np.ones(x1.size, bool) if loaded is None else np.asarray(loaded, bool)

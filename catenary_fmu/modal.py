@@ -558,14 +558,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
     def predict(self, dt: float, x1, f0, x0=None, loaded=None) -> Prediction:
         """As `CatenaryDynamics.predict`. The state is handled as one (3, m) array [u; v; a]:
         the predictors, the free end state and the committed state are a few operations on it."""
-        if not (dt > 0 and math.isfinite(dt)):
-            raise DynamicsError(f"step: expected a positive step length, got {dt!r}")
-        st = self._require()
-        x1 = np.atleast_1d(np.asarray(x1, float))
-        f0 = np.atleast_1d(np.asarray(f0, float))
-        x0 = self._last[0] if x0 is None else np.atleast_1d(np.asarray(x0, float))
-        if x0.shape != x1.shape:
-            x0 = x1
+        st, x1, f0, x0 = self._step_inputs(dt, x1, f0, x0)
         op = self.operator(dt)
         loaded = np.ones(x1.size, bool) if loaded is None else np.asarray(loaded, bool)
         Hx, Xf, at1, unit = self._base_solve(st, op, x0, x1, f0, loaded)
