@@ -521,20 +521,26 @@ def test_the_in_process_driver_runs_the_fmus_own_kit(fmus, tmp_path):
     from orchestrator.slaves.in_process import PythonFmuSlave
 
     kit_name = f"resources/{fmu_build.SPECS['Pantograph'].kit}.py"
-    other = tmp_path / "Pantograph.fmu"
-    with zipfile.ZipFile(fmus["Pantograph"]) as zin, zipfile.ZipFile(other, "w") as zout:
-        for item in zin.infolist():
-            data = zin.read(item.filename)
-            zout.writestr(item, data + b"\n# another build\n" if item.filename == kit_name
-                          else data)
-    slaves = [PythonFmuSlave(path, f"pantograph_{i}")
-              for i, path in enumerate((fmus["Pantograph"], other))]
+
+    def variant(tag: bytes) -> Path:  # the FMU with its kit marked: a build of its own
+        path = tmp_path / f"Pantograph-{tag.decode()}.fmu"
+        with zipfile.ZipFile(fmus["Pantograph"]) as zin, zipfile.ZipFile(path, "w") as zout:
+            for item in zin.infolist():
+                data = zin.read(item.filename)
+                zout.writestr(item, data + b"\n# " + tag + b"\n" if item.filename == kit_name
+                              else data)
+        return path
+
+    # two builds no other test loads (a build loaded before, in another folder, is reused by
+    # its bytes: its kit file then lies in that folder)
+    slaves = [PythonFmuSlave(variant(tag), f"pantograph_{i}")
+              for i, tag in enumerate((b"this-build", b"another-build"))]
     try:
         modules = [sys.modules[type(s._slave).__module__] for s in slaves]
         assert modules[0] is not modules[1]
         for slave, module in zip(slaves, modules):
             assert Path(module.kit.__file__).is_relative_to(slave._dir)
-        assert b"# another build" in Path(modules[1].kit.__file__).read_bytes()
+        assert b"# another-build" in Path(modules[1].kit.__file__).read_bytes()
         for slave in slaves:
             slave.enter_initialization(0.0)
             slave.exit_initialization()
