@@ -52,7 +52,7 @@ class Implicit(FmuAlgorithm):
                 p.do_step(t, dt)
                 F[k], sys_.heads[k] = p.get_real(["contact_force", "head_height"])
             if not np.all(np.isfinite(F)) or not np.all(np.isfinite(out.values)):
-                raise SlaveError(f"non-finite output at t = {t + dt:.4f} s", "master")
+                raise sys_.non_finite(t + dt, out, F)
             result["answer"] = out
             return F
 

@@ -31,6 +31,7 @@ def check_models(scenario: Scenario) -> tuple[list[str], list[str]]:
     if not line:
         return problems, warnings
     supports = line["support_x_m"]
+    end = _end(scenario)
     first, last = scenario.evaluation_spans
     n_spans = len(supports) - 1
     if not 1 <= first <= last <= n_spans:
@@ -38,7 +39,6 @@ def check_models(scenario: Scenario) -> tuple[list[str], list[str]]:
                         f"has {n_spans}), got {[first, last]}")
     else:
         section = (supports[first - 1], supports[last])
-        end = _end(scenario)
         for k, pan in enumerate(scenario.pantographs):
             off = pan.get("offset_m", 0.0)
             runs = (scenario.start_m - off, None if end is None else end - off)
@@ -48,7 +48,6 @@ def check_models(scenario: Scenario) -> tuple[list[str], list[str]]:
                     f"evaluation.spans {[first, last]} = x {section[0]:g}..{section[1]:g} m: "
                     f"pantograph {k + 1} runs x {shown} m; expected the section inside the run "
                     "(move run.start_m / end_m or the spans)")
-    end = _end(scenario)
     if end is not None and end > supports[-1]:
         problems.append(f"run: the leading pantograph would run to x = {end:g} m, beyond the "
                         f"line's end at {supports[-1]:g} m")
