@@ -15,8 +15,9 @@ Call order (FMI 2.0 CS): instantiate (`__init__`: declarations only; it also run
 and on every reset) -> set parameters and initial inputs -> enter initialisation mode -> outputs
 may be read: the static contact against the current `wire_height` and `speed` is solved on first
 use and again when they change -> exit initialisation mode (the same) -> repeatedly set inputs,
-`do_step`, get outputs. A bad parameter is reported in the log, naming it, and the call fails
-(pythonfmu reports any Python exception as fmi2Fatal). The FMI plumbing (life cycle, guarded
+`do_step`, get outputs. A bad parameter is reported in the log, naming it; outputs read in
+initialisation mode are then NaN and exit initialisation mode fails with fmi2Fatal (the kit's
+`fatal_exit`, docs/fmus.md "Errors"). The FMI plumbing (life cycle, guarded
 calls, failure values, state bytes) is the kit's `kit.Slave`; this module declares the
 variables, sets the model up, steps it and says what its state is.
 """

@@ -388,24 +388,64 @@ BAD = [("Catenary", {"line": "no-such-line"}, "line"),
 
 @pytest.mark.parametrize("model, values, parameter", BAD,
                          ids=[f"{m}-{p}" for m, _, p in BAD])
-def test_bad_parameter_gives_error_status_and_names_it(fmus, unzipped, model, values,
+def test_bad_parameter_gives_fatal_status_and_names_it(fmus, unzipped, model, values,
                                                        parameter):
-    """The log names the parameter at error level when the FMU initialises, and the first step
-    fails (fmi2Discard); no exception reaches pythonfmu 0.7.0, whose exception path returns
-    fmi2Fatal and over-releases the instance (a host crash at exit; see _failure_value)."""
+    """fmi2ExitInitializationMode fails with fmi2Fatal (pythonfmu 0.7.0 has no other status
+    above fmi2Discard: slave_kit.fatal_exit) and the log names the parameter and what was
+    expected, at status Fatal (pythonfmu's wrapper logs the exception) or Error."""
     inst = Instance(fmus[model], unzipped[model])
     try:
         inst.fmu.setupExperiment(startTime=0.0)
         inst.set(**values)
         inst.fmu.enterInitializationMode()
-        inst.fmu.exitInitializationMode()
         with pytest.raises(FMICallException) as info:
-            inst.fmu.doStep(0.0, 1e-3)
-        assert info.value.status >= 2  # Discard or worse
+            inst.fmu.exitInitializationMode()
+        assert info.value.status == FATAL
         errors = [text for status, text in inst.messages if status >= ERROR]
         assert any(re.search(rf"\b{parameter}: .*expected", text) for text in errors), errors
     finally:
         free_instance(inst.fmu)
+
+
+@pytest.mark.parametrize("model, name, value, words", [
+    ("Pantograph", "mass_1", "-1", "mass_1: expected a mass > 0 kg, got -1.0"),
+    ("Catenary", "element_length", "-1", "element_length: expected a positive value"),
+    ("Catenary", "line", "no-such-line", "line: expected a preset name or the path")])
+def test_fmpy_simulate_fails_with_the_message(fmus, model, name, value, words):
+    """The real `fmpy simulate` command: a bad parameter ends it with exit code 1 (fmpy's own
+    traceback of the fmi2Fatal), the message naming the parameter on its output (standard error:
+    pythonfmu forwards log messages only with --debug-logging; with it, in the Fatal log line
+    too), and no crash. A process that aborts at its exit after all its output (pythonfmu's rare
+    crash at exit: 2 of 135 Catenary.fmu runs, docs/fmus.md) is allowed once of the two runs;
+    its output is checked all the same."""
+    aborted = []
+    for debug in ((), ("--debug-logging",)):
+        done = subprocess.run([sys.executable, "-m", "fmpy.cli", "simulate", str(fmus[model]),
+                               "--stop-time", "0.01", "--start-values", name, value, *debug],
+                              capture_output=True, text=True, timeout=300)
+        out = done.stdout + done.stderr
+        if done.returncode in (-6, 134):  # SIGABRT (as a signal, or through a shell)
+            aborted.append(out)
+        else:
+            assert done.returncode == 1, (done.returncode, out)
+        assert "fmi2ExitInitializationMode failed with status 4 (fatal)" in out, out
+        assert f"[{model} FMU, fatal] {model}: {words}" in out, out
+        if debug:
+            assert re.search(rf"\[FATAL\].*\n.*{re.escape(words)}", out), out
+    assert len(aborted) <= 1, aborted
+
+
+def test_run_refuses_a_bad_pantograph_parameter_before_the_fmus_start(tmp_path):
+    """`ocl-cosim run` finds the same bad value in the scenario check (the model core's), with
+    the scenario's own key, before any FMU is loaded: exit 2, no traceback."""
+    done = subprocess.run([sys.executable, "-m", "orchestrator.cli", "run",
+                           str(Path(__file__).parents[1] / "scenarios/en50318-2002-300.toml"),
+                           "--set", "pantograph.1.masses_kg=[-1.0, 7.0]", "--out",
+                           str(tmp_path / "out")], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 2, done.stderr
+    assert "pantograph[1]: masses_kg[0]: expected a mass > 0 kg, got -1.0" in done.stderr
+    assert "Traceback" not in done.stderr
+    assert not (tmp_path / "out").exists()
 
 
 PROBES = 4
@@ -426,12 +466,11 @@ for i in range(4):
     fmu.setupExperiment(startTime=0.0)
     fmu.setReal([vr[name]], [bad])
     fmu.enterInitializationMode()
-    fmu.exitInitializationMode()
     try:
-        fmu.doStep(0.0, 1e-3)
+        fmu.exitInitializationMode()
         sys.exit("no error for a bad " + name)
-    except FMICallException:
-        pass
+    except FMICallException as exc:
+        assert exc.status == 4, exc.status  # fmi2Fatal
     if i % 2:  # reset and carry on with a good value, or just free the instance
         fmu.reset()
         fmu.setupExperiment(startTime=0.0)
@@ -452,7 +491,9 @@ print("survived")
 def test_host_survives_bad_parameters_reset_and_free(fmus, model, name, bad, good):
     """Separate processes, because what this guards against is a crash: pythonfmu 0.7.0 turns
     an exception from the slave into fmi2Fatal and over-releases the slave's Python objects,
-    which aborted about half of such processes; the slaves therefore never raise.
+    which aborted about half of such processes; the slaves raise only out of
+    exit_initialization_mode, with a reference for that release to take (slave_kit.fatal_exit),
+    and then survive a reset, good values and the free.
     pythonfmu's wrapper also has a rare crash of its own at the host's exit, with or without
     errors and with the library kept loaded (fmi_slave.free_instance): seen in about 0.4 % of
     processes (3 of 700 probes without any bad parameter). So the probe runs PROBES times and

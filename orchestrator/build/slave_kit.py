@@ -118,11 +118,11 @@ class ParameterError(ValueError):
 
 
 def failure_value(method_name: str, args: tuple):
-    """What an FMI call returns after a failure it has logged: pythonfmu 0.7.0 turns an exception
-    into fmi2Fatal and then over-releases the slave's Python objects (a double free that crashed
-    hosts at exit), so no exception is ever let through. A failed call says so in the log (at
-    error level, naming the parameter); `do_step` then returns False (fmi2Discard), outputs read
-    NaN."""
+    """What an FMI call returns after a failure it has logged (every call but
+    `exit_initialization_mode`, which ends initialisation with fmi2Fatal: `fatal_exit`).
+    pythonfmu 0.7.0 can answer only fmi2OK, fmi2Discard (`do_step` false) or fmi2Fatal (any
+    exception), so a failed call says so in the log (at error level, naming the parameter) and
+    returns normally; `do_step` then returns False (fmi2Discard), outputs read NaN."""
     if method_name == "do_step":
         return False
     if method_name.startswith("get_"):
@@ -148,6 +148,59 @@ def fmi_entry(method):
     return call
 
 
+class InitializationFailed(RuntimeError):
+    """Raised out of `exit_initialization_mode` into pythonfmu (which answers fmi2Fatal and logs
+    this exception's repr at status Fatal): the FMU cannot start, and why."""
+
+
+def _py_incref():
+    """CPython's Py_IncRef through ctypes, or None where the interpreter's C API cannot be
+    reached (then `fatal_exit` does not raise)."""
+    try:
+        import ctypes
+        incref = ctypes.pythonapi.Py_IncRef
+    except (ImportError, AttributeError, OSError):
+        return None
+    incref.argtypes, incref.restype = [ctypes.py_object], None
+    return incref
+
+
+def fatal_exit(slave, message: str) -> None:
+    """End a failed initialisation with fmi2Fatal, the only status above fmi2Discard pythonfmu
+    0.7.0 lets a slave return: fmi2Discard from `do_step` makes fmpy and other masters stop
+    quietly, as if the FMU had asked to terminate (pythonfmu then reports terminated = true).
+
+    pythonfmu 0.7.0's exception path (PySlaveInstance::handle_py_exception) has two defects this
+    works around, read in its source and probed:
+    - it forwards the queued log messages while the Python exception is still set (calling
+      Python with an exception pending): the queue is emptied first, and its messages go into
+      the exception's text, which pythonfmu logs at status Fatal;
+    - it releases the slave instance, its log queue and its class once more than it owns them
+      (cleanPyObject, then again at reset or fmi2FreeInstance): one reference to each is taken
+      here that nobody owns, for pythonfmu's extra release to consume, so the objects die when
+      the wrapper lets go of them, not before (a use after free that crashed hosts).
+    pythonfmu also forwards log messages only while debug logging is on, against FMI 2.0
+    (2.1.3: an error's message is expected to reach the user): the message is therefore also
+    written to the host's standard error. Without the C API (no ctypes) the extra reference
+    cannot be taken: the call then returns normally and the first `do_step` fails
+    (fmi2Discard), as every other failed call. A slave called directly, not through the C
+    wrapper (an in-process driver), gets the exception alone.
+
+    The text: the error messages still queued (they name the parameter), else `message`."""
+    errors = [m.msg for m in slave.log_queue if m.status >= Fmi2Status.error]
+    text = "; ".join(dict.fromkeys(errors or [message]))  # in order, each once
+    if not slave.under_pythonfmu_wrapper:  # called directly (an in-process driver): raise
+        raise InitializationFailed(text)
+    incref = _py_incref()
+    if incref is None:
+        return
+    del slave.log_queue[:]
+    for obj in (slave, slave.log_queue, type(slave)):
+        incref(obj)
+    print(f"[{type(slave).__name__} FMU, fatal] {text}", file=sys.stderr, flush=True)
+    raise InitializationFailed(text)
+
+
 # -- the slave ----------------------------------------------------------------------------------
 class Slave(Fmi2Slave):
     """What both slaves share. Log messages start with the subclass's name (its model
@@ -162,6 +215,8 @@ class Slave(Fmi2Slave):
         super().__init__(**kwargs)
         self._mode = INSTANTIATED
         self._params: dict = {}
+        # pythonfmu's C wrapper passes its logger (a pointer); a direct caller does not
+        self.under_pythonfmu_wrapper = "logger" in kwargs
 
     # -- declarations ---------------------------------------------------------------------------
     def _parameter(self, kind, name, description, **extra):
@@ -220,8 +275,16 @@ class Slave(Fmi2Slave):
     def enter_initialization_mode(self):
         self._mode = INITIALIZING
 
-    @fmi_entry
     def exit_initialization_mode(self):
+        """The static start (when due), then stepping; a failure here or in any call before it
+        ends initialisation with fmi2Fatal and the message (`fatal_exit`)."""
+        self._exit_initialization_mode()
+        failure = getattr(self, "_failure", None)
+        if failure:
+            fatal_exit(self, f"{type(self).__name__}: cannot start: {failure}")
+
+    @fmi_entry
+    def _exit_initialization_mode(self):
         self._static_start()
         self._mode = STEPPING
 
