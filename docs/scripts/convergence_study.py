@@ -9,27 +9,29 @@ the change of the standard deviation from the next finer one.
 import argparse
 
 from orchestrator.analysis.evaluation import evaluate
+from orchestrator.cli.progress import progress_printer
 from orchestrator.runs.drivers import run_scenario
 from orchestrator.scenario import scenario_in_code
 
 
-def run(speed, h, dt):
+def run(speed, h, dt, label):
     scenario = scenario_in_code(catenary={"line": "en50318-2002", "element_length_m": h},
                                 pantographs=[{"preset": "en50318-2002"}],
                                 speed_m_s=speed / 3.6, start_m=30.0, end_m=570.0,
                                 time_step_s=dt)
-    return evaluate(run_scenario(scenario, "direct").ts, (5, 6), 20.0, speed / 3.6)[0]
+    outcome = run_scenario(scenario, "direct", progress=progress_printer(label))
+    return evaluate(outcome.ts, (5, 6), 20.0, speed / 3.6)[0]
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--speed", type=float, default=300.0)
     args = ap.parse_args()
-    rows = []
-    for h in (2.0, 1.0, 0.5, 0.25):
-        rows.append(("element", h, 1e-3, run(args.speed, h, 1e-3)))
-    for dt in (2e-3, 5e-4, 2.5e-4):
-        rows.append(("step", 1.0, dt, run(args.speed, 1.0, dt)))
+    plan = [("element", h, 1e-3) for h in (2.0, 1.0, 0.5, 0.25)]
+    plan += [("step", 1.0, dt) for dt in (2e-3, 5e-4, 2.5e-4)]
+    rows = [(kind, h, dt, run(args.speed, h, dt, f"run {i}/{len(plan)}: element {h:g} m, step "
+                                                 f"{dt * 1e3:g} ms"))
+            for i, (kind, h, dt) in enumerate(plan, 1)]
     print(f"EN 50318 reference case, {args.speed:g} km/h, spans 5-6\n")
     print("| element [m] | step [ms] | mean [N] | std [N] | max [N] | min [N] | uplift [mm] |")
     print("|---|---|---|---|---|---|---|")

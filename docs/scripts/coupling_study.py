@@ -19,6 +19,7 @@ import numpy as np
 
 from orchestrator.analysis.evaluation import evaluate
 from orchestrator.build.fmus import build_fmus
+from orchestrator.cli.progress import progress_printer, say
 from orchestrator.master.choice import FMU_ALGORITHMS
 from orchestrator.master.execution import Execution
 from orchestrator.master.fmu_system import FmuSystem
@@ -30,39 +31,45 @@ V = 300 / 3.6
 STEPS_MS = (0.5, 1.0, 2.0, 5.0)
 
 
-def fmu_run(fmus, catenary_parameters, scenario):
+def fmu_run(fmus, catenary_parameters, scenario, label):
     """The scenario through our FMUs with the catenary's own parameters (its integration step
     may differ from the macro step)."""
     system = FmuSystem(open_slave(fmus["Catenary"], "catenary"),
                        [open_slave(fmus["Pantograph"], "pantograph_1")], catenary_parameters,
                        [{"preset": "en50318-2002"}])
     try:
-        return Execution(scenario, system).run()
+        return Execution(scenario, system).run(progress_printer(label))
     finally:
         system.close()
 
 
 def main():
+    say("building the FMUs ...")
     fmus = build_fmus(Path(tempfile.mkdtemp(prefix="ocl-coupling-")))
     common = dict(speed_m_s=V, start_m=30.0, end_m=570.0)
     line = {"line": "en50318-2002", "element_length_m": 1.0}
     pans = [{"preset": "en50318-2002"}]
     ref = run_scenario(scenario_in_code(catenary=line, pantographs=pans, time_step_s=2.5e-4,
-                                        **common), "direct").ts
+                                        **common), "direct",
+                       progress=progress_printer("reference (direct, 0.25 ms)")).ts
     converged = evaluate(ref, (5, 6), 20.0, V)[0]["std"]
     mono = run_scenario(scenario_in_code(catenary=line, pantographs=pans, time_step_s=1e-3,
-                                         **common), "direct").ts
+                                         **common), "direct",
+                        progress=progress_printer("monolithic (direct, 1 ms)")).ts
     algorithms = sys.argv[1:] or list(FMU_ALGORITHMS)
     rows, diffs = {}, {}
+    n_runs, done = len(algorithms) * len(STEPS_MS), 0
     for algo in algorithms:
         for h_ms in STEPS_MS:
+            done += 1
             h = h_ms * 1e-3
             integ = h if algo == "predicted-implicit" else min(h, 1e-3)
             try:
                 ts = fmu_run(fmus, {"line": "en50318-2002", "element_length": 1.0,
                                     "time_step": integ},
                              scenario_in_code(catenary=line, pantographs=pans, time_step_s=h,
-                                              algorithm=algo, **common))
+                                              algorithm=algo, **common),
+                             f"run {done}/{n_runs}: {algo}, {h_ms:g} ms")
                 rows[algo, h_ms] = evaluate(ts, (5, 6), 20.0, V)[0]["std"]
                 if h_ms == 1.0:
                     inside = mono.x_m[:, 0] <= 400.0

@@ -22,6 +22,7 @@ from pathlib import Path
 
 from catenary_fmu.core import MODAL_CUTOFF_HZ
 from orchestrator.analysis.evaluation import evaluate
+from orchestrator.cli.progress import progress_printer
 from orchestrator.runs.drivers import run_scenario
 from orchestrator.scenario import parse_scenario, read_scenario_data
 
@@ -55,11 +56,11 @@ def cases() -> list[tuple[str, dict]]:
     return out
 
 
-def run(data: dict, extra: dict) -> dict:
+def run(data: dict, extra: dict, label: str = "run") -> dict:
     sc = parse_scenario(data, origin="fast_catenary_accuracy", base_dir=ROOT / "scenarios")
     sc = dataclasses.replace(sc, catenary={**dict(sc.catenary), **extra})
     t0 = time.perf_counter()
-    ts = run_scenario(sc, "direct").ts
+    ts = run_scenario(sc, "direct", progress=progress_printer(label)).ts
     total = time.perf_counter() - t0
     metrics = evaluate(ts, sc.evaluation_spans, sc.cutoff_hz, sc.speed_m_s)
     return {"stats": [{k: m[k] for k in STATS} for m in metrics],
@@ -144,15 +145,15 @@ def main():
     todo = [] if args.skip_accuracy else cases()
     if args.only:
         todo = [(n, d) for n, d in todo if any(o in n for o in args.only)]
-    for name, d in todo:
+    for i, (name, d) in enumerate(todo, 1):
         r = results.setdefault(name, {})
         if args.rerun_full or "full" not in r:
-            r["full"] = run(d, {})
+            r["full"] = run(d, {}, f"case {i}/{len(todo)} {name}: full")
         if args.full_only:
             print(f"{name}: full {r['full']['wall_s']:.1f} s", flush=True)
             save()
             continue
-        r["modal"] = run(d, {"model": "modal"})
+        r["modal"] = run(d, {"model": "modal"}, f"case {i}/{len(todo)} {name}: modal")
         ok = all(verdict(a, b)[0] for a, b in zip(r["full"]["stats"], r["modal"]["stats"]))
         print(f"{name}: full {r['full']['wall_s']:.1f} s, modal {r['modal']['wall_s']:.1f} s "
               f"(+{r['modal']['total_s'] - r['modal']['wall_s']:.1f} s set-up), "
@@ -162,9 +163,10 @@ def main():
         d = dict(cases())["en50318-2002-300"]
         r = results.setdefault("en50318-2002-300", {})
         if "full" not in r:
-            r["full"] = run(d, {})
+            r["full"] = run(d, {}, "convergence: full")
         for hz in CONVERGENCE_HZ:
-            conv[str(hz)] = run(d, {"model": "modal", "modal_cutoff_hz": hz})
+            conv[str(hz)] = run(d, {"model": "modal", "modal_cutoff_hz": hz},
+                                f"convergence: modal, cut-off {hz:g} Hz")
             print(f"cut-off {hz:g} Hz: {conv[str(hz)]['modal']['modes']} coordinates", flush=True)
             save()
     save()

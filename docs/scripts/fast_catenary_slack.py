@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from orchestrator.cli.progress import progress_printer
 from orchestrator.master.execution import Execution
 from orchestrator.runs.systems import core_system
 from orchestrator.scenario import load_scenario
@@ -35,7 +36,7 @@ def slack_record(path: Path, extra: dict) -> np.ndarray:
         return ok
 
     cat.commit = hooked
-    run.run()
+    run.run(progress_printer(f"{path.name} {extra or ''}".strip()))
     return np.array(rows)
 
 

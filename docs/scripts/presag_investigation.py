@@ -35,6 +35,7 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from orchestrator.analysis.evaluation import evaluate  # noqa: E402
+from orchestrator.cli.progress import progress_printer  # noqa: E402
 from orchestrator.runs.drivers import run_scenario  # noqa: E402
 from orchestrator.scenario import load_run_scenario  # noqa: E402
 
@@ -236,7 +237,8 @@ def run_case(cls: str, speed: float, presag: float, pantograph: str = "dsa380",
         return json.loads(path.read_text())
     t0 = time.perf_counter()
     scenario, _ = load_run_scenario(base, ov)
-    outcome = run_scenario(scenario, "direct")
+    outcome = run_scenario(scenario, "direct", progress=progress_printer(
+        f"{cls} {pantograph} {speed:g} km/h {presag:g} per mille {' '.join(extra)}".strip()))
     rec = {"class": cls, "speed_km_h": float(speed), "presag_per_mille": float(presag),
            "pantograph": pantograph, "extra": list(extra), "overrides": list(ov)}
     if outcome.error:
@@ -543,7 +545,8 @@ def force_profile(cls, speed, presag, pantograph="dsa380"):
     if path.exists():
         return json.loads(path.read_text())
     scenario, _ = load_run_scenario(base, ov)
-    outcome = run_scenario(scenario, "direct")
+    outcome = run_scenario(scenario, "direct", progress=progress_printer(
+        f"profile: {cls} {pantograph} {speed:g} km/h {presag:g} per mille"))
     ts = outcome.ts
     std = evaluate(ts, scenario.evaluation_spans, scenario.cutoff_hz, scenario.speed_m_s)[0]
     x0, x1 = std["section_m"]

@@ -14,6 +14,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from catenary_fmu.catenary import MeshOptions  # noqa: E402
 from catenary_fmu.line import load_line  # noqa: E402
 from catenary_fmu.statics import form_find, uniformity  # noqa: E402
+from orchestrator.cli.progress import say  # noqa: E402
 
 OUT = Path(__file__).resolve().parents[1] / "img"
 
@@ -24,7 +25,8 @@ def main():
     args = ap.parse_args()
     fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
     rows = []
-    for name in ("seed-low", "seed-base", "seed-high"):
+    for i, name in enumerate(("seed-low", "seed-base", "seed-high"), 1):
+        say(f"line {i}/3: {name}: form-finding and elasticity ...")
         line = load_line(name)
         if args.presag is not None:
             line = line.with_presag(args.presag)
