@@ -64,3 +64,29 @@ def test_the_checks_accept_the_paper_and_reject_its_opposite():
     assert not any(f["holds"] for f in findings(speeds, presags, std, rising)
                    if "optimal pre-sag" in f["finding"])
     assert all(f["why"].startswith("docs/seed-presag/why.md#") for f in result)
+
+
+def test_quick_mode_says_where_its_reduced_grid_gives_another_verdict():
+    """Quick mode's grid (base class, 200/330 km/h, 0/0.2/0.5 per mille) taken out of the full
+    study's own tables (docs/seed-presag/findings.json, the same runs): finding 1 holds there
+    (200 km/h against 330 only: 6.6 < 8.4 N) but not in the full study (300 and 360 km/h spread
+    less than 200 km/h); quick mode must say so, naming the speeds it leaves out, and agree
+    with the full study where the grid does not matter."""
+    import numpy as np
+
+    from orchestrator.studies.seed_study import (FULL_STUDY, QUICK_PRESAGS, QUICK_SPEEDS,
+                                                 findings, quick_against_full)
+    full = json.loads(FULL_STUDY.read_text())
+    rows = [full["speeds_km_h"].index(v) for v in QUICK_SPEEDS]
+    cols = [full["presags_per_mille"].index(p) for p in QUICK_PRESAGS]
+    std = {"base": np.array(full["std_N"]["base"])[rows][:, cols]}
+    best = {"base": np.array(full["optimal_presag_per_mille"]["base"])[rows]}
+    found = findings(QUICK_SPEEDS, QUICK_PRESAGS, std, best)
+    grid = quick_against_full(found, QUICK_SPEEDS, QUICK_PRESAGS, ("base",))
+    first = found[0]
+    assert first["finding"].startswith("base class: pre-sag barely changes the std below")
+    assert first["holds"] and first["full_study_holds"] is False
+    assert "leaves out 160/250/300/360 km/h" in first["differs_from_full_study"]
+    assert grid["differ"] == [first["finding"]]
+    for f in found[1:]:
+        assert f["holds"] == f["full_study_holds"] and "differs_from_full_study" not in f

@@ -24,6 +24,8 @@ from .sweep import Sweep, run_sweep, toml_value
 log = logging.getLogger(__name__)
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
+# the full study as run and written up (why.md): what quick mode's verdicts are compared with
+FULL_STUDY = Path(__file__).resolve().parents[2] / "docs" / "seed-presag" / "findings.json"
 CLASSES = ("low", "base", "high")
 SPEEDS = (160.0, 200.0, 250.0, 300.0, 330.0, 360.0)
 PRESAGS = (0.0, 0.2, 0.5, 1.0)
@@ -65,8 +67,45 @@ def study(out: Path, workers: int | None, quick: bool = False, say=log.info) -> 
               "std_N": {c: std[c].tolist() for c in classes},
               "optimal_presag_per_mille": {c: best[c].tolist() for c in classes}}
     result["findings"] = findings(speeds, presags, std, best)
+    if quick:
+        result["quick"] = quick_against_full(result["findings"], speeds, presags, classes)
     write_outputs(out, result, std, best, speeds, presags)
     return result
+
+
+def quick_against_full(found: list[dict], speeds, presags, classes, full_path=FULL_STUDY) -> dict:
+    """Quick mode's verdicts are on a reduced grid, so they need not be the study's: each quick
+    finding gets the full study's verdict (`full_study_holds`, from docs/seed-presag/findings.json)
+    and, where the two differ, `differs_from_full_study` with the speeds and pre-sags the quick
+    grid leaves out. Returns the grid and the findings that differ."""
+    try:
+        full = json.loads(Path(full_path).read_text())
+    except (OSError, ValueError):
+        full = None
+    grid = {"classes": list(classes), "speeds_km_h": list(speeds), "presags_per_mille":
+            list(presags), "full_study": str(full_path) if full else None}
+    if full is None:
+        grid["differ"] = []
+        return grid
+    verdicts = {f["finding"]: f["holds"] for f in full["findings"]}
+    missing_v = [v for v in full["speeds_km_h"] if v not in speeds]
+    missing_p = [p for p in full["presags_per_mille"] if p not in presags]
+    differ = []
+    for f in found:
+        if f["finding"] not in verdicts:
+            continue
+        f["full_study_holds"] = verdicts[f["finding"]]
+        if f["holds"] != verdicts[f["finding"]]:
+            f["differs_from_full_study"] = (
+                f"the full study {'holds' if verdicts[f['finding']] else 'DIFFERS'} on speeds "
+                f"{'/'.join(f'{v:g}' for v in full['speeds_km_h'])} km/h and pre-sags "
+                f"{'/'.join(f'{p:g}' for p in full['presags_per_mille'])} per mille; the quick "
+                f"grid leaves out {'/'.join(f'{v:g}' for v in missing_v) or 'no'} km/h"
+                + (f" and {'/'.join(f'{p:g}' for p in missing_p)} per mille" if missing_p
+                   else ""))
+            differ.append(f["finding"])
+    grid["differ"] = differ
+    return grid
 
 
 PAPER_PRESAGS = (0.0, 0.2, 0.5)  # the pre-sags the paper names (Fig. 6)
