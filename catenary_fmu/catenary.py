@@ -226,7 +226,17 @@ def build_catenary(line: LineDefinition, options: MeshOptions = MeshOptions()) -
     ndpn = 2 * d
     z = d - 1
     cw, mw, dr, su = line.contact_wire, line.messenger_wire, line.dropper, line.supports
-    wires = (Wire("contact_wire", 2 * np.arange(n), cw.EA_N, cw.EI_Nm2, cw.mass_kg_per_m),
+    carried = None
+    if line.contact_wire_shape == "straight":
+        # each contact-wire element's weight at the dropper or support on either side of it, by
+        # the lever rule at its midpoint: no weight between them, so the wire is straight there
+        held = np.unique(np.concatenate([support_index, dropper_index]))
+        mid = 0.5 * (x[:-1] + x[1:])
+        k = np.clip(np.searchsorted(x[held], mid) - 1, 0, held.size - 2)
+        a, b = held[k], held[k + 1]
+        carried = (2 * a, 2 * b, (x[b] - mid) / (x[b] - x[a]))
+    wires = (Wire("contact_wire", 2 * np.arange(n), cw.EA_N, cw.EI_Nm2, cw.mass_kg_per_m,
+                  weight_carried_at=carried),
              Wire("messenger_wire", 2 * np.arange(n) + 1, mw.EA_N, mw.EI_Nm2, mw.mass_kg_per_m))
     droppers = DropperSet(top=2 * dropper_index + 1, bottom=2 * dropper_index, EA=dr.EA_N,
                           stiffness=dr.stiffness_N_per_m, mass_per_m=dr.mass_kg_per_m,

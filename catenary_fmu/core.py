@@ -16,7 +16,7 @@ import numpy as np
 
 from .catenary import MeshOptions
 from .dynamics import CatenaryDynamics, DynamicsOptions
-from .line import LineDefinitionError, load_line
+from .line import CONTACT_WIRE_SHAPES, LineDefinitionError, load_line
 from .modal import ModalCatenaryDynamics
 from .statics import form_find
 
@@ -36,6 +36,9 @@ class CatenaryConfig:
     presag_per_mille: float | None = None  # None: as the line definition says
     contact_wire_tension_N: float = 0.0  # 0: as the line definition says
     messenger_wire_tension_N: float = 0.0
+    # None: as the line definition says; "sagging" | "straight" (line.CONTACT_WIRE_SHAPES): the
+    # contact wire straight between droppers is for studies (docs/statics.md), not a default
+    contact_wire_shape: str | None = None
     element_length_m: float = 0.5
     time_step_s: float = 1e-3
     rho_inf: float = 1.0
@@ -64,6 +67,13 @@ class CatenaryConfig:
                     problems.append(f"line: expected a preset name or a file path, got {value!r}")
                 values[key] = value
                 continue
+            if key == "contact_wire_shape":
+                if value not in (None, *CONTACT_WIRE_SHAPES):
+                    problems.append(f"contact_wire_shape: expected one of "
+                                    f"{', '.join(map(repr, CONTACT_WIRE_SHAPES))} (the contact "
+                                    f"wire between droppers), got {value!r}")
+                values[key] = value
+                continue
             if value is None and key == "presag_per_mille":
                 values[key] = None
                 continue
@@ -89,10 +99,7 @@ class CatenaryConfig:
 def create_catenary(config: Mapping[str, Any] | CatenaryConfig) -> CatenaryDynamics:
     cfg = config if isinstance(config, CatenaryConfig) else CatenaryConfig.from_mapping(config)
     try:
-        line = load_line(cfg.line)
-        if cfg.presag_per_mille is not None:
-            line = line.with_presag(cfg.presag_per_mille)
-        line = line.with_tensions(cfg.contact_wire_tension_N, cfg.messenger_wire_tension_N)
+        line = _line(cfg)
     except LineDefinitionError as exc:
         raise CatenaryConfigError(str(exc)) from None
     statics = form_find(line, MeshOptions(element_length_m=cfg.element_length_m, dim=2))
@@ -111,6 +118,7 @@ def create_catenary(config: Mapping[str, Any] | CatenaryConfig) -> CatenaryDynam
         "contact_wire_mass_kg_per_m": line.contact_wire.mass_kg_per_m,
         "messenger_wire_tension_N": line.messenger_wire.tension_N,
         "presag": line.presag.per_mille,
+        "contact_wire_shape": line.contact_wire_shape,
         "contact_wire_height_m": line.contact_wire_height_m,
         "config": {f.name: getattr(cfg, f.name) for f in fields(cfg)},
     }
@@ -119,6 +127,17 @@ def create_catenary(config: Mapping[str, Any] | CatenaryConfig) -> CatenaryDynam
                              "fe_dofs": dyn.n_fe_dofs, "mode_setup_s": dyn.setup_time_s,
                              "mode_source": dyn.mode_source}
     return dyn
+
+
+def _line(cfg: CatenaryConfig):
+    """The line definition with the configuration's pre-sag, tensions and contact-wire shape."""
+    line = load_line(cfg.line)
+    if cfg.presag_per_mille is not None:
+        line = line.with_presag(cfg.presag_per_mille)
+    line = line.with_tensions(cfg.contact_wire_tension_N, cfg.messenger_wire_tension_N)
+    if cfg.contact_wire_shape is not None:
+        line = line.with_contact_wire_shape(cfg.contact_wire_shape)
+    return line
 
 
 class CatenaryStepper:
@@ -254,11 +273,7 @@ def check_catenary(config: Mapping[str, Any]) -> tuple[list[str], dict]:
     the contact wire's wave speed sqrt(T / m) and the pre-sag. Registered as the
     `ocl_cosim.checks` entry point `catenary`."""
     try:
-        cfg = CatenaryConfig.from_mapping(config)
-        line = load_line(cfg.line)
-        if cfg.presag_per_mille is not None:
-            line = line.with_presag(cfg.presag_per_mille)
-        line = line.with_tensions(cfg.contact_wire_tension_N, cfg.messenger_wire_tension_N)
+        line = _line(CatenaryConfig.from_mapping(config))
     except (CatenaryConfigError, LineDefinitionError) as exc:
         return [str(exc)], {}
     cw = line.contact_wire

@@ -10,7 +10,8 @@ Call order: `load_line(name_or_path)` -> `LineDefinition` -> optionally `.with_p
 
 File layout (all lengths in metres, masses in kg, forces in N; see `presets/*.toml`)::
 
-    [line]            name, description
+    [line]            name, description, contact_wire_shape ("sagging" | "straight": the contact
+                      wire's own weight between droppers, default "sagging"; docs/statics.md)
     [spans]           count + length_m | lengths_m, encumbrance_m (number or list per support),
                       dropper_positions_m (one list for every span | list of lists per span)
     [contact_wire]    mass_kg_per_m, tension_N, EA_N, EI_Nm2, height_m (at the supports, above rail)
@@ -40,6 +41,11 @@ from typing import Any, Mapping
 
 STATUSES = ("verified", "reproduced", "recalled", "derived", "chosen")
 PRESAG_SHAPES = ("supports", "end_droppers")
+# "sagging": the contact wire's weight acts where it is (the wire sags a few mm between droppers,
+# as a real one does); "straight": each element's weight is carried at the two droppers or
+# supports around it, so the wire is straight between them (what models with a straight wire
+# between droppers assume; for studies, not a default: docs/statics.md)
+CONTACT_WIRE_SHAPES = ("sagging", "straight")
 
 
 class LineDefinitionError(ValueError):
@@ -130,6 +136,7 @@ class LineDefinition:
     anchor_left: AnchorSpec
     anchor_right: AnchorSpec
     damping: DampingSpec = DampingSpec()
+    contact_wire_shape: str = "sagging"  # CONTACT_WIRE_SHAPES
     description: str = ""
     sources: Mapping[str, str] = field(default_factory=dict)
     origin: str = "<memory>"
@@ -177,6 +184,12 @@ class LineDefinition:
         """The same line with a parabolic pre-sag of `per_mille` of each span."""
         presag = PresagSpec(per_mille=float(per_mille), shape=shape or self.presag.shape)
         return _revalidate(dataclasses.replace(self, presag=presag), "--presag")
+
+    def with_contact_wire_shape(self, shape: str) -> "LineDefinition":
+        """The same line with the contact wire sagging (its weight where it is) or straight
+        between droppers (its weight carried at the droppers and supports): CONTACT_WIRE_SHAPES."""
+        return _revalidate(dataclasses.replace(self, contact_wire_shape=shape),
+                           "contact_wire_shape")
 
     def with_tensions(self, contact_wire_N: float | None = None,
                       messenger_wire_N: float | None = None) -> "LineDefinition":
@@ -257,7 +270,7 @@ def _read_with_bases(path: Path, seen: tuple[str, ...]) -> dict:
 
 
 _KNOWN = {
-    "line": {"name", "description", "extends"},
+    "line": {"name", "description", "extends", "contact_wire_shape"},
     "spans": {"count", "length_m", "lengths_m", "encumbrance_m", "dropper_positions_m"},
     "contact_wire": {"mass_kg_per_m", "tension_N", "EA_N", "EI_Nm2", "height_m"},
     "messenger_wire": {"mass_kg_per_m", "tension_N", "EA_N", "EI_Nm2"},
@@ -334,6 +347,7 @@ def parse_line(data: Mapping[str, Any], origin: str = "<memory>") -> LineDefinit
                              f"{', '.join(sorted(_KNOWN[section]))})")
 
     name = str(r.table("line").get("name", Path(origin).stem))
+    shape = r.table("line").get("contact_wire_shape", "sagging")
     description = str(r.table("line").get("description", ""))
 
     spans = _parse_spans(r)
@@ -409,8 +423,8 @@ def parse_line(data: Mapping[str, Any], origin: str = "<memory>") -> LineDefinit
         encumbrance_m=tuple(enc), dropper_positions_m=tuple(tuple(x) for x in drops),
         contact_wire=contact_wire, messenger_wire=messenger_wire, dropper=dropper,
         supports=supports, contact_wire_height_m=height, stagger_m=stagger, presag=presag,
-        anchor_left=left, anchor_right=right, damping=damping, sources=dict(sources),
-        origin=origin)
+        anchor_left=left, anchor_right=right, damping=damping, contact_wire_shape=shape,
+        sources=dict(sources), origin=origin)
     return _revalidate(line, origin)
 
 
@@ -541,6 +555,9 @@ def _revalidate(line: LineDefinition, origin: str) -> LineDefinition:
                      f"(EA_N = {wire.EA_N:g}); check the units")
     if min(line.encumbrance_m) <= 0:
         p.append("spans.encumbrance_m: expected positive values")
+    if line.contact_wire_shape not in CONTACT_WIRE_SHAPES:
+        p.append(f"line.contact_wire_shape: expected one of {', '.join(map(repr, CONTACT_WIRE_SHAPES))} "
+                 f"(the contact wire between droppers), got {line.contact_wire_shape!r}")
     if p:
         raise LineDefinitionError(origin, p)
     return line

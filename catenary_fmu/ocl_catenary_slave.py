@@ -12,8 +12,9 @@ Call order (FMI 2.0 CS): instantiate (`__init__`: declarations only, no model wo
 at build time and on every reset) -> set parameters and initial inputs -> enter initialisation
 mode -> outputs may be read: form-finding and the static start under the current inputs run on
 first use and again when an input or parameter changed -> exit initialisation mode (the same, if
-not done yet) -> repeatedly set inputs, `do_step`, get outputs. A bad parameter is reported in
-the log, naming it, and the call fails (pythonfmu reports any Python exception as fmi2Fatal).
+not done yet) -> repeatedly set inputs, `do_step`, get outputs. A bad parameter is reported in the log, naming it; outputs read in
+initialisation mode are then NaN and exit initialisation mode fails with fmi2Fatal (the kit's
+`fatal_exit`, docs/fmus.md "Errors").
 The FMI plumbing (life cycle, guarded calls, failure values, state bytes) is the kit's
 `kit.Slave`; this module declares the variables, sets the model up, steps it and says what its
 state is.
@@ -55,7 +56,8 @@ CONFIG_KEYS = {"line": "line", "presag_per_mille": "presag_per_mille",
                "contact_wire_tension": "contact_wire_tension_N",
                "messenger_wire_tension": "messenger_wire_tension_N",
                "element_length": "element_length_m", "time_step": "time_step_s",
-               "rho_inf": "rho_inf", "model": "model"}
+               "rho_inf": "rho_inf", "model": "model",
+               "contact_wire_shape": "contact_wire_shape"}
 
 
 def _build_counts(resources: str | None) -> tuple[int, int]:
@@ -89,7 +91,8 @@ class Catenary(kit.Slave):
         self._params = {"line": "en50318-2002", "presag_from_line": True,
                         "presag_per_mille": 0.0, "contact_wire_tension": 0.0,
                         "messenger_wire_tension": 0.0, "element_length": 1.0,
-                        "time_step": 0.001, "rho_inf": 1.0, "model": "full"}
+                        "time_step": 0.001, "rho_inf": 1.0, "model": "full",
+                        "contact_wire_shape": ""}
         self._stepper = None
         self._model_key = None  # the parameters the stepper was set up with
         self._start_key = None  # the inputs of the static start
@@ -128,6 +131,10 @@ class Catenary(kit.Slave):
         self._parameter(String, "model", "The catenary model: full (the finite-element "
                         "reference) or modal (the fast path: taut modes below a cut-off, the "
                         "droppers' release shapes, residual flexibility; docs/fast_catenary.md)")
+        self._parameter(String, "contact_wire_shape", "The contact wire between droppers: "
+                        "empty (as the line definition says), sagging (its weight where it is: "
+                        "a few mm of sag, as a real wire) or straight (its weight carried at the "
+                        "droppers and supports; for studies: docs/statics.md)")
         self._parameter(Real, "rho_inf", "Generalised-alpha spectral radius at infinite "
                         "frequency (1: trapezoidal rule, no numerical damping)", unit="1",
                         min=0.0, max=1.0)
@@ -199,6 +206,7 @@ class Catenary(kit.Slave):
         config = {key: p[name] for name, key in CONFIG_KEYS.items()}
         if p["presag_from_line"]:
             config["presag_per_mille"] = None
+        config["contact_wire_shape"] = p["contact_wire_shape"] or None
         return config
 
     def _model(self):

@@ -32,6 +32,11 @@ class Wire:
     EA: float
     EI: float
     mass_per_m: float
+    # None: the weight acts where it is (consistent nodal loads). Else (left, right, share):
+    # element e's weight is carried at global nodes left[e] and right[e], share[e] of it at
+    # left[e] (a wire straight between the nodes that hold it: line.CONTACT_WIRE_SHAPES)
+    weight_carried_at: tuple[np.ndarray, np.ndarray, np.ndarray] | None = field(
+        default=None, compare=False)
 
     @property
     def n_elements(self) -> int:
@@ -200,6 +205,17 @@ class Structure:
         slices = self.length_slices()
         for w in self.wires:
             sl = slices[w.name]
+            if w.weight_carried_at is not None:
+                left, right, share = w.weight_carried_at
+                lv, rv = self.pos_dof(left, v), self.pos_dof(right, v)
+                weight = g * w.mass_per_m * L0[sl]
+                np.add.at(W, lv, -share * weight)
+                np.add.at(W, rv, -(1.0 - share) * weight)
+                idx = np.arange(sl.start, sl.stop)
+                rows += [lv, rv]
+                cols += [idx, idx]
+                vals += [-g * w.mass_per_m * share, -g * w.mass_per_m * (1.0 - share)]
+                continue
             Wa, dWa = ancf.weight_coefficients(L0[sl], w.mass_per_m)
             dofs = self.element_dofs(w).reshape(-1, 4, self.dim)[:, :, v]
             np.add.at(W, dofs, -g * Wa)

@@ -299,6 +299,25 @@ def test_catenary_parameters_and_initialisation_outputs(fmus, unzipped):
         c.close()
 
 
+@pytest.mark.parametrize("shape, sag_m", [("", 3.3e-3), ("sagging", 3.3e-3), ("straight", 0.0)])
+def test_catenary_contact_wire_shape_parameter(fmus, unzipped, shape, sag_m):
+    """Catenary.fmu's contact_wire_shape reaches the line: unloaded, the wire midway between two
+    droppers of span 5 (x = 266.75 m) hangs 3.3 mm below the support height as form-found (the
+    line's default, also when the parameter is empty) and not at all when straight
+    (docs/statics.md; tests/test_statics.py has the tolerances' reasons)."""
+    c = Instance(fmus["Catenary"], unzipped["Catenary"])
+    try:
+        c.fmu.setupExperiment(startTime=0.0)
+        c.set(contact_wire_shape=shape, element_length=0.25, pantograph_1__x=266.75,
+              pantograph_1__speed=SPEED, pantograph_1__force=0.0)
+        c.fmu.enterInitializationMode()
+        w = c.real("pantograph_1.wire_height")[0]
+        assert 5.3 - w == pytest.approx(sag_m, abs=0.1e-3)
+        c.fmu.exitInitializationMode()
+    finally:
+        c.close()
+
+
 def test_pantograph_parameters_override_the_preset_only_when_set(fmus, unzipped):
     p = Instance(fmus["Pantograph"], unzipped["Pantograph"])
     try:

@@ -103,6 +103,8 @@ def test_all_problems_of_a_file_are_reported_at_once_with_file_and_key(tmp_path)
      "expected one value per dropper"),
     (("dropper_positions_m = [5.0, 25.0, 45.0]", "dropper_positions_m = [25.0, 5.0, 45.0]"),
      "strictly increasing"),
+    (("[dropper]", "[line]\ncontact_wire_shape = \"flat\"\n[dropper]"),
+     "line.contact_wire_shape: expected one of 'sagging', 'straight' .*got 'flat'"),
 ])
 def test_bad_values_name_the_key_and_what_was_expected(tmp_path, edit, expected):
     with pytest.raises(LineDefinitionError, match=expected):
@@ -135,6 +137,10 @@ def test_a_definition_can_extend_a_preset(tmp_path):
 
 def test_variants_revalidate():
     line = load_line("seed-base")
+    assert line.contact_wire_shape == "sagging"  # the default of every preset
+    assert line.with_contact_wire_shape("straight").contact_wire_shape == "straight"
+    with pytest.raises(LineDefinitionError, match="contact_wire_shape: expected one of"):
+        line.with_contact_wire_shape("bent")
     assert line.with_presag(0.2).presag.per_mille == 0.2
     assert line.with_tensions(31000, 0).messenger_wire.tension_N == 20000.0
     with pytest.raises(LineDefinitionError, match="per_mille"):

@@ -89,3 +89,20 @@ def test_the_command_says_it_all_at_once_and_runs_nothing(tmp_path):
     assert code == 2 and "Traceback" not in text
     assert "unknown pantograph preset" in text and "evaluation.spans [3, 4]" in text
     assert "%" not in text  # no progress: nothing ran
+
+
+def test_a_bad_contact_wire_shape_is_refused_by_the_command(tmp_path):
+    """`ocl-cosim run --set line.contact_wire_shape=...`: the catenary core's check names the
+    key and the values it takes, before anything runs (exit 2, no traceback, no results)."""
+    err = io.StringIO()
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+        code = main(["run", str(scenario(tmp_path)), "--set", "line.contact_wire_shape=bent",
+                     "--out", str(tmp_path / "out")])
+    text = err.getvalue()
+    assert code == 2, text
+    assert "Traceback" not in text
+    assert "contact_wire_shape: expected one of 'sagging', 'straight'" in text
+    assert "got 'bent'" in text
+    assert not (tmp_path / "out").exists()
+    s, _ = load_run_scenario(scenario(tmp_path), ["line.contact_wire_shape=straight"])
+    assert s.catenary["contact_wire_shape"] == "straight"

@@ -11,9 +11,11 @@ from catenary_fmu.formfinding import FormFindingProblem, solve_form_finding
 from catenary_fmu.line import load_line
 from catenary_fmu.statics import form_find, solve_equilibrium, uniformity
 from catenary_fmu.structure import DropperSet, Springs, Structure, Wire
+from catenary_fmu.structure import GRAVITY
 from tolerances import (BEAM_THEORY_REL, BENCHMARK_DROPPER_ABS_M, DIM_AGREEMENT_M,
-                        ELASTIC_CATENARY_REL, HEIGHT_ABS_M, PARABOLIC_SAG_REL, RESOLVE_ABS_M,
-                        TENSION_REL, TENSIONED_BEAM_REL)
+                        ELASTIC_CATENARY_REL, HEIGHT_ABS_M, MOVED_WEIGHT_REL, PARABOLIC_SAG_REL,
+                        RESOLVE_ABS_M, SAG_BETWEEN_DROPPERS_OF_STRING,
+                        STRAIGHT_CONTACT_WIRE_ABS_M, TENSION_REL, TENSIONED_BEAM_REL)
 
 SEED_PRESETS = ["seed-low", "seed-base", "seed-high"]
 
@@ -235,3 +237,43 @@ def test_elasticity_is_higher_at_mid_span_than_at_the_supports(found):
         x, e = found[name].elasticity_profile(points_per_span=51)
         assert e[25] > 1.3 * e[0]
         assert 0.1 < uniformity(e) < 0.6
+
+
+def _between_droppers(name: str, shape: str):
+    """Form-found line (0.25 m elements): per inner dropper interval (d, sag below the chord at
+    its middle, largest |height - chord| in it), the heights at the droppers minus their
+    targets, and the total weight."""
+    line = load_line(name).with_contact_wire_shape(shape)
+    st = form_find(line, MeshOptions(element_length_m=0.25, dim=2))
+    m, z = st.model, st.contact_wire_profile()
+    held = np.unique(np.concatenate([m.support_index, m.dropper_index]))
+    chord = np.interp(m.x, m.x[held], z[held])
+    intervals = []
+    for a, b in zip(held[:-1], held[1:]):
+        if line.support_x_m[1] <= m.x[a] and m.x[b] <= line.support_x_m[-2] and (b - a) % 2 == 0:
+            mid = (a + b) // 2
+            intervals.append((m.x[b] - m.x[a], chord[mid] - z[mid],
+                              np.abs(z[a:b + 1] - chord[a:b + 1]).max()))
+    targets = np.concatenate(st.target_heights()) + line.contact_wire_height_m
+    W, _ = st.structure.weight(st.L0)
+    return line, intervals, z[m.dropper_index] - targets, W.sum()
+
+
+@pytest.mark.parametrize("name", ["seed-base", "en50318-2002"])
+def test_the_contact_wire_sags_between_droppers_unless_straightened(name):
+    """As form-found the contact wire sags between droppers as a tensioned wire under its own
+    weight does (a little less than the string's w d^2 / 8T: its bending stiffness); with
+    contact_wire_shape = "straight" it is straight between droppers (its weight carried there),
+    the droppers still at their design heights and the weight the same."""
+    line, sagging, at_droppers, weight = _between_droppers(name, "sagging")
+    cw = line.contact_wire
+    w = cw.mass_kg_per_m * GRAVITY
+    assert sagging and np.abs(at_droppers).max() < HEIGHT_ABS_M
+    for d, sag, _ in sagging:
+        low, high = SAG_BETWEEN_DROPPERS_OF_STRING
+        assert low <= sag / (w * d * d / (8 * cw.tension_N)) <= high, (d, sag)
+    assert max(s for _, s, _ in sagging) > 3e-3  # a few mm
+    _, straight, at_droppers, moved = _between_droppers(name, "straight")
+    assert np.abs(at_droppers).max() < HEIGHT_ABS_M
+    assert max(dev for _, _, dev in straight) < STRAIGHT_CONTACT_WIRE_ABS_M
+    assert moved == pytest.approx(weight, rel=MOVED_WEIGHT_REL)

@@ -70,3 +70,19 @@ MODAL_STATIC_ABS_M = 1e-6
 # carry relative errors of ~1e-9 (measured 1.6e-9); 1e-7 still tells any missed or doubled mode
 # apart (neighbouring eigenvalues differ by per cents).
 EIGENVALUE_REL = 1e-7
+
+# The contact wire between two droppers as form-found (line.contact_wire_shape = "sagging"): a
+# tensioned beam sags less than the string's w d^2 / (8 T), by its bending boundary layers of
+# length sqrt(EI / T) ~ 0.1 m at both droppers: measured 0.88-0.98 of it on the 4-12 m dropper
+# intervals of seed-base and en50318-2002 (0.25 m elements). The window tells the wire's own sag
+# from none (0) and from a doubled weight (2).
+SAG_BETWEEN_DROPPERS_OF_STRING = (0.85, 1.0)
+
+# "straight": no weight between droppers; what is left is the bending stiffness rounding the
+# kinks of a pre-sagged wire at the droppers (0.12 mm on seed-base, 0 on the level en50318-2002),
+# against 3-5 mm of sag as form-found.
+STRAIGHT_CONTACT_WIRE_ABS_M = 2e-4
+
+# The weight moved to the droppers is the same weight: the form-found lengths differ by the sag's
+# stretch (2.6e-7 relative on seed-base).
+MOVED_WEIGHT_REL = 1e-5

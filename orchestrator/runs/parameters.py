@@ -42,7 +42,7 @@ def fmu_catenary_parameters(scenario: Scenario) -> dict[str, Any]:
     for key, name in (("contact_wire_tension_N", "contact_wire_tension"),
                       ("messenger_wire_tension_N", "messenger_wire_tension"),
                       ("element_length_m", "element_length"), ("rho_inf", "rho_inf"),
-                      ("model", "model")):
+                      ("model", "model"), ("contact_wire_shape", "contact_wire_shape")):
         if key in cat:
             params[name] = cat[key]
     return params

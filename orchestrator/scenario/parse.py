@@ -7,7 +7,8 @@ start and end position of the leading pantograph, time step, element length) and
 what was expected (`ScenarioError`).
 
     [line]        preset = "en50318-2002" | file = "my-line.toml"; presag_per_mille,
-                  contact_wire_tension_N, messenger_wire_tension_N (0 = the line's)
+                  contact_wire_tension_N, messenger_wire_tension_N (0 = the line's),
+                  contact_wire_shape ("sagging" | "straight" between droppers; the line's)
     [[pantograph]] preset = "..."; offset_m; any pantograph parameter to override
                   or a vendor FMU: fmu = "Vendor.fmu" (relative to the scenario file);
                   map = { wire_height = "z_wire", ... }; parameters = { ... }; offset_m
@@ -76,7 +77,7 @@ class Scenario:
 
 
 _LINE_KEYS = {"preset", "file", "presag_per_mille", "contact_wire_tension_N",
-              "messenger_wire_tension_N"}
+              "messenger_wire_tension_N", "contact_wire_shape"}
 _RUN_KEYS = {"speed_km_h", "start_m", "end_m", "length_m", "end_time_s", "time_step_s",
              "element_length_m", "rho_inf", "catenary_model",
              "algorithm"}
@@ -166,6 +167,8 @@ def parse_scenario(data: Mapping[str, Any], origin: str = "<memory>",
     for key in ("contact_wire_tension_N", "messenger_wire_tension_N"):
         if key in line:
             catenary[key] = number("line", line, key, nonneg=True)
+    if "contact_wire_shape" in line:  # its values are the catenary core's to check
+        catenary["contact_wire_shape"] = line["contact_wire_shape"]
 
     run = table("run")
     unknown("run", run, _RUN_KEYS)
