@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from tolerances import (VENDOR_MIN_FIRST_SPAN_ABS_N, VENDOR_MIN_MEAN_ABS_N,
-                        VENDOR_MIN_STATIC_ABS_N, VENDOR_MIN_STD_REL)
+                        VENDOR_MIN_SEED_STEP_S, VENDOR_MIN_STATIC_ABS_N, VENDOR_MIN_STD_REL)
 
 fmpy = pytest.importorskip("fmpy")
 
@@ -126,6 +126,51 @@ def test_the_wire_height_only_fmu_runs_the_en50318_case_through_map_alone(vendor
     # no rollback, no wire rate: predicted-explicit, and the reason says what the FMU lacks
     assert rv["master"] == "predicted-explicit"
     assert "takes neither the catenary's prediction" in rv["driver_info"]["master_reason"]
+
+
+SEED_330 = Path(__file__).resolve().parents[1] / "scenarios" / "seed-base-330.toml"
+
+
+def _seed_scenario(folder: Path, name: str, pantograph: str) -> Path:
+    """scenarios/seed-base-330.toml with another pantograph, at VENDOR_MIN_SEED_STEP_S, ending
+    at 520 m (the evaluation section, spans 6-10, is x 250..500 m; what comes after it cannot
+    change it)."""
+    text = SEED_330.read_text(encoding="utf-8")
+    text = text.replace('name = "seed-base-330"', f'name = "{name}"')
+    text = text.replace('[[pantograph]]\npreset = "dsa380"\n', f"[[pantograph]]\n{pantograph}")
+    text = text.replace("end_m = 725.0", "end_m = 520.0")
+    text = text.replace("time_step_s = 1.0e-3", f"time_step_s = {VENDOR_MIN_SEED_STEP_S!r}")
+    text = text[:text.index("[sources]")]
+    assert text.count(name) == 1 and pantograph in text and "end_m = 520.0" in text
+    path = folder / f"{name}.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def test_the_wire_height_only_fmu_runs_the_seed_line_at_330_through_map_alone(vendor_min,
+                                                                              tmp_path):
+    """Issue 11's second case: the same FMU on the seed line (base tension class, 0.5 per mille
+    pre-sag) at 330 km/h through the scenario's map alone: std within 1 % of our pantograph
+    with the same parameters (at 0.5 ms: VENDOR_MIN_SEED_STEP_S says why), the same mean, and no
+    start-up transient."""
+    from orchestrator.build.fmus import build_fmus
+
+    fmus = tmp_path / "fmus"
+    build_fmus(fmus)
+    shutil.copy(vendor_min, tmp_path / "VendorMinPantograph.fmu")
+    rv, mv, tv = _run(_seed_scenario(tmp_path, "vendor-seed", VENDOR_TABLE), tmp_path / "v",
+                      fmus)
+    _, mo, to = _run(_seed_scenario(tmp_path, "ours-seed", 'preset = "en50318-2002"\n'),
+                     tmp_path / "o", fmus)
+    assert rv["driver_info"]["static_start"]["settled"]
+    assert tv.contact_force_1_N[0] == pytest.approx(to.contact_force_1_N[0],
+                                                    abs=VENDOR_MIN_STATIC_ABS_N)
+    assert mv["std"] == pytest.approx(mo["std"], rel=VENDOR_MIN_STD_REL)
+    assert mv["mean"] == pytest.approx(mo["mean"], abs=VENDOR_MIN_MEAN_ABS_N)
+    supports = rv["support_x_m"]
+    first = [(t.x_1_m >= supports[0]) & (t.x_1_m < supports[1]) for t in (tv, to)]
+    assert tv.contact_force_1_N[first[0]].mean() == pytest.approx(
+        to.contact_force_1_N[first[1]].mean(), abs=VENDOR_MIN_FIRST_SPAN_ABS_N)
 
 
 def test_speed_as_a_parameter_cannot_follow_speed_events(vendor_min, tmp_path, capsys):

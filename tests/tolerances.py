@@ -41,6 +41,15 @@ BENCHMARK_DROPPER_ABS_M = 1e-2
 # (x 30-570 m), mean +0.02 N; seed-base 330 km/h: +0.99 %; at 0.5 ms the seed case is +0.5 %:
 # the rest is the vendor's own integrator.
 VENDOR_MIN_STD_REL = 0.01
+# The seed-base 330 km/h case runs at 0.5 ms: the C FMU takes no wire rate, so its wire is held
+# over each macro step, a first-order coupling error (our pantograph gets the wire ramped).
+# Measured std against our pantograph: +0.99 % at 1 ms, +0.46 % at 0.5 ms (halves with the
+# step); extrapolated to h -> 0 both give 38.49-38.51 N (-0.07 %). Neither the algorithm (our
+# FMU: predicted-explicit 38.4455 N, predicted-implicit 38.4463 N) nor the C's 0.1 ms sub-steps
+# (0.01 ms: -0.1 %) account for it. At 1 ms the test could not hold with margin. The same hold
+# moves the mean over the first (half) span: +1.5 N at 1 ms, +0.82 N at 0.5 ms, from the same
+# static start (119.5573 N for both): a response difference, not a start-up transient.
+VENDOR_MIN_SEED_STEP_S = 5e-4
 VENDOR_MIN_MEAN_ABS_N = 1.0
 # The static start: the mean force over the first span within 1 N of our pantograph's (no
 # start-up transient after the settling), and the settled static force equal to ours.
