@@ -132,3 +132,17 @@ def test_earliest_measures_on_the_four_point_subset():
 def test_tables_refuse_shapes_that_do_not_fit():
     with pytest.raises(MeasuresError, match="at least 2 evaluated spans"):
         Tables(speeds=(300.0,), presags=(0.0,), span_std=np.ones((1, 1, 1)), std=np.ones((1, 1)))
+
+
+def test_span_stds_pair_with_the_section_statistics():
+    """span_std: the std per evaluated span of the same filtered force; a force whose spans
+    differ only in amplitude gives each span its own std, and the section's std lies between."""
+    from orchestrator.analysis.metrics import contact_force_statistics, span_stds
+    t = np.arange(0.0, 6.0, 1e-3)
+    x = 10.0 + 50.0 * t
+    amp = np.where(x < 110.0, 10.0, np.where(x < 210.0, 20.0, 30.0))
+    f = 100.0 + amp * np.sin(2 * np.pi * 2.0 * t)
+    s = span_stds(t, x, f, [10.0, 110.0, 210.0, 300.0])
+    assert s == pytest.approx([10.0 / np.sqrt(2), 20.0 / np.sqrt(2), 30.0 / np.sqrt(2)], rel=0.02)
+    whole = contact_force_statistics(t, x, f, (10.0, 300.0)).std
+    assert s[0] < whole < s[2]

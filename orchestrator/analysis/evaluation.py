@@ -2,14 +2,16 @@
 
 `evaluate(ts, spans, cutoff_hz, speed_m_s)` -> dict per pantograph with the quantity names of
 shared/reference/en50318_2002.toml (mean, std, statistical_max/min, actual_max/min,
-max_uplift_at_support_mm, contact_loss_percent), the section used and v/c.
+max_uplift_at_support_mm, contact_loss_percent), the section used, v/c and the std in each
+evaluated span (`span_std`: the span-to-span scatter).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .metrics import contact_force_statistics, dimensionless_speed, max_uplift_at_supports
+from .metrics import (contact_force_statistics, dimensionless_speed,
+                      max_uplift_at_supports, span_stds)
 
 
 def evaluation_section(support_x_m, spans: tuple[int, int]) -> tuple[float, float]:
@@ -48,6 +50,9 @@ def evaluate(ts, spans: tuple[int, int], cutoff_hz: float, speed_m_s: float) -> 
         d["max_uplift_at_support_mm"] = float(up.max_uplift_mm)
         d["section_m"] = list(section)
         d["spans"] = list(spans)
+        edges = [float(x) for x in ts.support_x_m[spans[0] - 1:spans[1] + 1]]
+        d["span_std"] = span_stds(ts.time_s, ts.x_m[:, k], ts.contact_force_N[:, k], edges,
+                                  cutoff_hz=cutoff_hz)
         v = speed_m_s
         if ts.info.get("events") and np.count_nonzero(inside) > 1:
             t_in, x_in = ts.time_s[inside], ts.x_m[inside, k]

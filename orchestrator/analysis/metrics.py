@@ -157,6 +157,22 @@ def contact_force_statistics(time_s, position_m, force_N, section_m,
         cutoff_hz=float(cutoff_hz))
 
 
+def span_stds(time_s, position_m, force_N, edges_m, cutoff_hz: float = 20.0) -> list[float]:
+    """The filtered contact force's standard deviation in each span [edges[j], edges[j+1]) (the
+    same filter as `contact_force_statistics`, applied once to the whole record): the
+    span-to-span scatter of the std, which a comparison of two runs on the same spans pairs."""
+    t, x, f = (_vector(n, a) for n, a in (("time_s", time_s), ("position_m", position_m),
+                                          ("force_N", force_N)))
+    filtered = lowpass_zero_phase(f, _sample_rate(t), cutoff_hz)
+    out = []
+    for a, b in zip(edges_m[:-1], edges_m[1:]):
+        inside = (x >= a) & (x < b)
+        if np.count_nonzero(inside) < 2:
+            raise MetricsInputError(f"span [{a:g}, {b:g}) m holds fewer than 2 samples")
+        out.append(float(filtered[inside].std()))
+    return out
+
+
 @dataclass(frozen=True)
 class SupportUplift:
     """Largest upward displacement of the contact wire at a steady arm in the section."""

@@ -18,4 +18,7 @@ DEFINITIONS = {
                                 "in the section, above its static height",
     "contact_loss_percent": "share of the section's samples with zero (unfiltered) contact "
                             "force",
+    "span_std": "the filtered contact force's standard deviation in each evaluated span, in "
+                "order (N): its span-to-span scatter; two runs on the same spans compare span by "
+                "span",
 }
