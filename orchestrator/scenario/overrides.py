@@ -86,18 +86,27 @@ def load_run_scenario(path: str | os.PathLike, overrides: Sequence[str] = ()) ->
     `scenario.warnings`). Raises ScenarioError (every problem at once) or SetError."""
     path = Path(path)
     data = apply_overrides(read_scenario_data(path), overrides)
-    origin = f"{path} (with --set {' '.join(overrides)})" if overrides else str(path)
+    return checked_scenario(data, str(path), path.resolve().parent, overrides), data
+
+
+def checked_scenario(data: Mapping[str, Any], origin: str, base_dir: Path,
+                     overrides: Sequence[str] = ()) -> Scenario:
+    """The scenario of data that has the overrides applied already (`apply_overrides`), its
+    relative paths (line.file, pantograph fmu) taken from base_dir, checked with the model cores
+    and named after the overrides, exactly as `load_run_scenario` makes it from a file; origin
+    names the file in messages. Raises ScenarioError."""
+    where = f"{origin} (with --set {' '.join(overrides)})" if overrides else origin
     try:
-        scenario = parse_scenario(data, origin=str(path), base_dir=path.resolve().parent)
+        scenario = parse_scenario(data, origin=origin, base_dir=base_dir)
     except ScenarioError as exc:
-        raise ScenarioError(origin, exc.problems) from None
+        raise ScenarioError(where, exc.problems) from None
     problems, warnings = check_models(scenario)
     if problems:
-        raise ScenarioError(origin, problems)
+        raise ScenarioError(where, problems)
     scenario = dataclasses.replace(scenario, warnings=tuple(warnings))
     if overrides:
         scenario = dataclasses.replace(scenario, name=overridden_name(scenario.name, overrides))
-    return scenario, data
+    return scenario
 
 
 def overridden_name(name: str, overrides: Sequence[str]) -> str:

@@ -25,7 +25,7 @@ import tomllib
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-from .sweep import Sweep, SweepError, load_sweep, toml_value
+from .sweep import Sweep, SweepError, load_sweep, store_row, toml_value
 from .workers import run_point
 
 log = logging.getLogger(__name__)
@@ -36,8 +36,12 @@ PRESAG = "line.presag_per_mille"
 def _std(sweep: Sweep, runs: Path, case: tuple[str, ...], presag: float) -> float:
     overrides = case + (f"{PRESAG}={toml_value(float(presag))}",)
     path = runs / f"{sweep.key(overrides)}.json"
-    row = json.loads(path.read_text()) if path.exists() else run_point(
-        str(sweep.base), sweep.driver, overrides, None, str(path))
+    if path.exists():
+        row = json.loads(path.read_text())
+    else:
+        row = run_point(str(sweep.base), sweep.driver, overrides, None)
+        if row.get("status") != "interrupted":
+            store_row(path, row)
     if row.get("status") != "ok":
         return math.inf
     return float(row["metrics"][0]["std"])

@@ -11,15 +11,17 @@ with a list of values; the grid is their product::
     "run.speed_km_h" = [200.0, 250.0, 300.0]
     "line.presag_per_mille" = [0.0, 0.2, 0.5]
 
-Each run is stored in DIR/runs/<key>.json the moment it finishes (key: a hash of the base
-scenario's text, the driver and the run's overrides), so a sweep that is killed and started
+Each run is stored in DIR/runs/<key>.json by the sweep's process the moment its worker
+returns it (key: a hash of the base scenario's text, the driver and the run's overrides; a
+point that comes back twice is stored once), so a sweep that is killed and started
 again skips every finished run and loses none. A run that is stopped (Ctrl-C, SIGTERM to the
 sweep, its process killed) is not stored, so a resumed sweep redoes it; runs stored as failed
 are redone with `--retry-failed`. Stopping the sweep's process ends its workers: at once when
 it is signalled, after their current run when it is killed. At the end DIR/results.csv and .parquet hold one
 row per run (axes values, statistics of each pantograph, status, wall time). Runs go to a local
 process pool (--workers, default the CPU count) or to a dask.distributed scheduler
-(--scheduler tcp://HOST:8786; see docs/sweeps.md).
+(--scheduler tcp://HOST:8786; its workers need no file of the client: `cluster.py`,
+docs/sweeps.md).
 
 Call order: `load_sweep(path)` -> `Sweep` -> `run_sweep(sweep, out, workers)` -> table.
 """
@@ -42,7 +44,7 @@ from ..analysis.quantities import QUANTITIES
 from ..problems import InputProblem
 from ..runs.fmus import fmu_dir, prepare_fmus
 from ..scenario import ScenarioError, SetError, load_run_scenario
-from .workers import PoolError, run_dask, run_pool
+from .workers import PoolError, run_pool
 
 log = logging.getLogger(__name__)
 
@@ -162,13 +164,23 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, scheduler: st
         n_pans = max(len(load_run_scenario(sweep.base, o)[0].pantographs) for o, _ in todo)
         fmus = {k: str(v) for k, v in prepare_fmus(fmu_dir(), n_pans, say=say).items()}
     done = 0
+    stored: set[tuple[str, ...]] = set()
     t0 = time.perf_counter()
+
+    paths = dict(todo)
 
     def report(overrides, row):
         nonlocal done
-        if row.get("status") == "interrupted":
-            say(f"  interrupted, not stored: {' '.join(overrides)}")
+        if row.get("status") in ("interrupted", "lost"):
+            say(f"  {row['status']}, not stored: {' '.join(overrides)}"
+                + (f" ({row['error']})" if row["status"] == "lost" else ""))
             return
+        if overrides in stored:  # a point that came back twice is stored once
+            log.warning("%s came back a second time; the first result is kept",
+                        " ".join(overrides))
+            return
+        store_row(Path(paths[overrides]), row)
+        stored.add(overrides)
         done += 1
         rows[overrides] = row
         std = row.get("metrics", [{}])[0].get("std") if row.get("status") == "ok" else None
@@ -181,9 +193,10 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, scheduler: st
 
     complete = True
     try:
-        if todo:
-            complete = (run_dask(todo, sweep, fmus, scheduler, report, stop) if scheduler
-                        else run_pool(todo, sweep, fmus, workers, report, stop))
+        if todo and scheduler:
+            complete = _run_dask(todo, sweep, fmus, scheduler, report, stop)
+        elif todo:
+            complete = run_pool(todo, sweep, fmus, workers, report, stop)
     except PoolError as exc:
         raise SweepError(str(exc)) from None
     wall = time.perf_counter() - t0
@@ -196,6 +209,26 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, scheduler: st
             f"what finished is stored in {out / 'runs'}: run the same command again to "
             "resume")
     return table
+
+
+def _run_dask(todo, sweep, fmus, scheduler, report, stop) -> bool:
+    try:
+        from .cluster import run_dask
+    except ImportError:
+        raise PoolError("--scheduler needs dask.distributed: pip install "
+                        "'ocl-cosim[cluster]' (or 'dask[distributed]')") from None
+    return run_dask(todo, sweep, fmus, scheduler, report, stop)
+
+
+def store_row(path: Path, row: dict) -> None:
+    """A finished run's row at path, atomically: a killed sweep never leaves half a result."""
+    tmp = path.with_suffix(".tmp")
+    try:
+        tmp.write_text(json.dumps(row, default=float))
+        tmp.replace(path)
+    except OSError as exc:
+        raise SweepError(f"cannot store the run {' '.join(row['overrides'])} in {path}: "
+                         f"{exc.strerror or exc}") from None
 
 
 def _stored(path: Path) -> dict | None:

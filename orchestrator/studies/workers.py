@@ -1,15 +1,14 @@
-"""Where the runs of a sweep are done: `run_point` (one point, stored at once), a local process
-pool (`run_pool`) or a dask.distributed scheduler (`run_dask`), both stoppable between steps.
+"""Where the runs of a sweep are done: `run_point` (one point, its row returned to the sweep,
+which stores it), a local process pool (`run_pool`), stoppable between steps; a
+dask.distributed scheduler is `cluster.run_dask`.
 
-Call order: `run_pool(todo, sweep, fmus, workers, report, stop)` / `run_dask(todo, sweep, fmus,
-scheduler, report, stop)` -> True when every point ran, False when `stop()` ended the sweep
-first; `report(overrides, row)` is called for each finished point (also "interrupted" ones,
-which are not stored).
+Call order: `run_pool(todo, sweep, fmus, workers, report, stop)` -> True when every point ran,
+False when `stop()` ended the sweep first; `report(overrides, row)` is called in the sweep's
+process for each finished point (also "interrupted" ones, which are not stored).
 """
 
 from __future__ import annotations
 
-import json
 import logging
 import os
 import time
@@ -20,7 +19,7 @@ from typing import Any, Callable
 from ..analysis.evaluation import evaluate
 from ..runs.drivers import run_scenario
 from ..runs.systems import InputError
-from ..scenario import ScenarioError, load_run_scenario
+from ..scenario import Scenario, ScenarioError, load_run_scenario
 
 log = logging.getLogger(__name__)
 
@@ -30,16 +29,24 @@ class PoolError(ValueError):
 
 
 def run_point(base: str, driver: str, overrides: tuple[str, ...], fmus: dict | None,
-              result_path: str, stop: Callable[[], bool] | None = None) -> dict:
-    """One run of the grid (in a worker): scenario, driver, statistics, stored at once. A run
-    stopped by `stop` is not stored: its row says "interrupted" and a resumed sweep redoes it."""
+              stop: Callable[[], bool] | None = None) -> dict:
+    """One run of the grid (in a worker) from the base scenario's file: its row (status,
+    statistics, error, wall time)."""
+    return run_row(lambda: load_run_scenario(base, overrides)[0], driver, overrides, fmus, stop)
+
+
+def run_row(make_scenario: Callable[[], Scenario], driver: str, overrides: tuple[str, ...],
+            fmus: dict | None, stop: Callable[[], bool] | None = None) -> dict:
+    """One run of the grid: the scenario `make_scenario()` gives, the driver, the statistics,
+    as a row. A run stopped by `stop` is not a result: its row says "interrupted" (the sweep
+    does not store it and a resumed sweep redoes it)."""
     t0 = time.perf_counter()
     row: dict[str, Any] = {"overrides": list(overrides)}
     stop = stop or _worker_stop
     if stop():
         return {**row, "status": "interrupted", "error": "not started: the sweep was stopped"}
     try:
-        scenario, _ = load_run_scenario(base, overrides)
+        scenario = make_scenario()
         outcome = run_scenario(scenario, driver,
                                {k: Path(v) for k, v in fmus.items()} if fmus else None,
                                stop=stop)
@@ -55,9 +62,6 @@ def run_point(base: str, driver: str, overrides: tuple[str, ...], fmus: dict | N
     except (InputError, ScenarioError, ValueError) as exc:
         row.update(status="failed", error=str(exc))
     row["wall_time_s"] = time.perf_counter() - t0
-    tmp = Path(result_path).with_suffix(".tmp")
-    tmp.write_text(json.dumps(row, default=float))
-    tmp.replace(result_path)  # atomic: a killed sweep never leaves half a result
     return row
 
 
@@ -116,8 +120,8 @@ def run_pool(todo, sweep, fmus, workers, report, stop) -> bool:
     pool = ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1,
                                initializer=_init_worker, initargs=(event,))
     try:
-        pending = {pool.submit(_pool_point, str(sweep.base), sweep.driver, o, fmus, p): o
-                   for o, p in todo}
+        pending = {pool.submit(_pool_point, str(sweep.base), sweep.driver, o, fmus): o
+                   for o, _ in todo}
         stopped = False
         while pending:
             done, _ = wait(pending, timeout=WATCH_INTERVAL_S, return_when=FIRST_COMPLETED)
@@ -133,38 +137,6 @@ def run_pool(todo, sweep, fmus, workers, report, stop) -> bool:
     finally:
         event.set()
         pool.shutdown(wait=True, cancel_futures=True)
-
-
-def run_dask(todo, sweep, fmus, scheduler, report, stop) -> bool:
-    try:
-        from distributed import Client, wait as dask_wait
-    except ImportError:
-        raise PoolError("--scheduler needs dask.distributed: pip install "
-                         "'dask[distributed]'") from None
-    check_reachable(scheduler)
-    try:
-        client = Client(scheduler, timeout=30)
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise PoolError(f"--scheduler {scheduler}: cannot connect to a dask scheduler "
-                         f"there ({exc}); start one with `dask scheduler` (docs/sweeps.md)"
-                         ) from None
-    try:
-        pending = {client.submit(run_point, str(sweep.base), sweep.driver, o, fmus, p,
-                                 pure=False): o for o, p in todo}
-        while pending:
-            try:
-                done, _ = dask_wait(list(pending), timeout=WATCH_INTERVAL_S,
-                                    return_when="FIRST_COMPLETED")
-            except TimeoutError:  # nothing finished in that time
-                done = ()
-            for fut in done:
-                report(pending.pop(fut), fut.result())
-            if stop is not None and stop():
-                client.cancel(list(pending))
-                return False
-        return True
-    finally:
-        client.close()
 
 
 def check_reachable(address: str) -> None:

@@ -1,0 +1,103 @@
+"""A sweep on a dask.distributed scheduler whose workers share no files with the client: each run
+goes out as data (`shipping.ShippedRun`), the FMUs once per worker through a worker plugin
+(`FmuFiles`: also a worker that joins or restarts later gets them), and each run's row comes
+back to the client, which stores it (`sweep.run_sweep`). A run on a worker that dies is run
+again elsewhere by the scheduler (dask's rule for the tasks of a lost worker); a run whose
+task fails anyway (the scheduler gave up on it, a worker without the FMUs) is reported as
+"lost" and not stored, so the same command runs it again.
+
+Call order: `run_dask(todo, sweep, fmus, scheduler, report, stop)` -> True when every point
+ran, False when `stop()` ended the sweep first or a point was lost; `report(overrides, row)` as
+for the process pool (`workers.run_pool`).
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+from distributed import Client, get_worker, wait as dask_wait
+from distributed.diagnostics.plugin import WorkerPlugin
+
+from .shipping import FmuSet, ShippedRun, ship_point, unpack
+from .workers import WATCH_INTERVAL_S, PoolError, check_reachable, run_row
+
+log = logging.getLogger(__name__)
+
+STORE = "ocl-cosim-fmus"  # the FMUs, in each worker's local directory
+SCRATCH = "ocl-cosim-lines"  # the runs' line definition files, idem
+CONNECT_TIMEOUT_S = 30
+
+
+class FmuFiles(WorkerPlugin):
+    """The sweep's FMUs ({ref: bytes}) written into every worker's local directory, on every
+    worker there is and on every one that joins or restarts later (a registered plugin is set
+    up on each new worker by the scheduler)."""
+
+    idempotent = True  # the same name is the same FMUs (the name is made from their hashes)
+
+    def __init__(self, files: dict[str, bytes]):
+        self.files = files
+
+    def setup(self, worker) -> None:
+        FmuSet.write(self.files, Path(worker.local_directory) / STORE)
+
+
+class MissingFmus(RuntimeError):
+    """A worker without the sweep's FMUs (its plugin did not run): the run is not a result."""
+
+
+def run_shipped(shipped: ShippedRun, driver: str, ours: dict[str, str]) -> dict:
+    """One point on a worker, from its data alone: its row."""
+    local = Path(get_worker().local_directory)
+    store = local / STORE
+    refs = [*ours.values(), *shipped.vendor_fmus.values()]
+    missing = [r for r in refs if not (store / r).is_file()]
+    if missing:
+        raise MissingFmus(f"worker {get_worker().address}: {', '.join(missing)} not in {store} "
+                          "(the FMU plugin did not run on it)")
+    fmus = {model: str(store / ref) for model, ref in ours.items()} or None
+    return run_row(lambda: unpack(shipped, store, local / SCRATCH), driver, shipped.overrides,
+                   fmus, stop=lambda: False)
+
+
+def run_dask(todo, sweep, fmus, scheduler, report, stop) -> bool:
+    check_reachable(scheduler)
+    try:
+        client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise PoolError(f"--scheduler {scheduler}: cannot connect to a dask scheduler "
+                        f"there ({exc}); start one with `dask scheduler` (docs/sweeps.md)"
+                        ) from None
+    try:
+        fmu_set = FmuSet()
+        shipped = [(o, ship_point(sweep.base, o, fmu_set)) for o, _ in todo]
+        if fmus:
+            fmu_set.add_ours({model: Path(p) for model, p in fmus.items()})
+        if fmu_set.files:
+            client.register_plugin(FmuFiles(fmu_set.files),
+                                   name=f"ocl-cosim-fmus-{fmu_set.digest()}")
+        pending = {client.submit(run_shipped, s, sweep.driver, fmu_set.ours, pure=False): o
+                   for o, s in shipped}
+        lost = 0
+        while pending:
+            try:
+                done, _ = dask_wait(list(pending), timeout=WATCH_INTERVAL_S,
+                                    return_when="FIRST_COMPLETED")
+            except TimeoutError:  # nothing finished in that time
+                done = ()
+            for fut in done:
+                overrides = pending.pop(fut)
+                try:
+                    row = fut.result()
+                except Exception as exc:  # the task itself failed: no result to store
+                    lost += 1
+                    row = {"overrides": list(overrides), "status": "lost",
+                           "error": f"{type(exc).__name__}: {exc}"}
+                report(overrides, row)
+            if stop is not None and stop():
+                client.cancel(list(pending))
+                return False
+        return not lost
+    finally:
+        client.close()

@@ -1,0 +1,151 @@
+"""A sweep point as data, for workers that share no files with the client (dask.distributed on
+machines of their own): the scenario with the point's overrides applied, the line definition
+files it reads (the file and every file it `extends`) as bytes, and the FMUs it opens named by
+their content (`FmuSet`, sent once per worker by `cluster.FmuFiles`). A worker makes the
+scenario again from that alone (`unpack`), with the client's paths nowhere in it.
+
+Call order: client `fmus = FmuSet()`, `ship_point(base, overrides, fmus) -> ShippedRun` for
+every point (vendor FMUs join `fmus`), `fmus.add_ours(paths)`; worker `unpack(shipped, store,
+scratch) -> Scenario` with `store` the folder the FMUs were written into (`FmuSet.write`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+from ..scenario import Scenario, apply_overrides, checked_scenario, read_scenario_data
+
+REF_DIGITS = 16  # hex digits of an FMU's SHA-256 in its name on a worker (64 bits)
+
+
+@dataclass(frozen=True)
+class ShippedRun:
+    """One run as data: no path in it is the client's."""
+
+    origin: str  # the base scenario's path on the client, for messages only
+    overrides: tuple[str, ...]
+    scenario: Mapping[str, Any]  # overrides applied; line.file and pantograph fmus rewritten
+    line_files: Mapping[str, bytes] = field(default_factory=dict)  # name in the bundle -> bytes
+    vendor_fmus: Mapping[int, str] = field(default_factory=dict)  # pantograph index -> FMU ref
+
+
+class FmuSet:
+    """The FMUs of a sweep by reference "<sha256 prefix>/<file name>", with their bytes."""
+
+    def __init__(self):
+        self.files: dict[str, bytes] = {}
+        self.ours: dict[str, str] = {}  # model ("Catenary", "Pantograph") -> ref
+
+    def add(self, path: Path) -> str:
+        data = Path(path).read_bytes()
+        ref = f"{hashlib.sha256(data).hexdigest()[:REF_DIGITS]}/{Path(path).name}"
+        self.files[ref] = data
+        return ref
+
+    def add_ours(self, paths: Mapping[str, Path]) -> None:
+        self.ours = {model: self.add(p) for model, p in paths.items()}
+
+    def digest(self) -> str:
+        """One name for the whole set (the same FMUs, the same name)."""
+        return hashlib.sha256("\0".join(sorted(self.files)).encode()).hexdigest()[:REF_DIGITS]
+
+    @staticmethod
+    def write(files: Mapping[str, bytes], store: Path) -> None:
+        """Every FMU into store/<ref>, atomically; one already there (same content, by its
+        name) is left as it is."""
+        for ref, data in files.items():
+            target = store / ref
+            if target.is_file() and target.stat().st_size == len(data):
+                continue
+            target.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=".part-")
+            with os.fdopen(fd, "wb") as f:
+                f.write(data)
+            os.replace(tmp, target)
+
+
+def ship_point(base: Path, overrides: Sequence[str], fmus: FmuSet) -> ShippedRun:
+    """The point as data: the base scenario's data with the overrides applied, its line file(s)
+    read, its vendor FMUs added to `fmus` and named by reference."""
+    base = Path(base).resolve()
+    data = apply_overrides(read_scenario_data(base), overrides)
+    files: dict[str, bytes] = {}
+    line = data.get("line")
+    if isinstance(line, dict) and isinstance(line.get("file"), str):
+        path = Path(line["file"])
+        path = path if path.is_absolute() else base.parent / path
+        files, name = line_bundle(path)
+        line["file"] = name
+    vendors = {}
+    pans = data.get("pantograph", [])
+    for k, pan in enumerate([pans] if isinstance(pans, dict) else pans):
+        if isinstance(pan, dict) and isinstance(pan.get("fmu"), str) and pan["fmu"]:
+            path = Path(pan["fmu"])
+            vendors[k] = pan["fmu"] = fmus.add(path if path.is_absolute() else base.parent / path)
+    return ShippedRun(str(base), tuple(overrides), data, files, vendors)
+
+
+def line_bundle(path: Path) -> tuple[dict[str, bytes], str]:
+    """A line definition file and every file it `extends` (a name that is a file beside it;
+    a preset name is installed with the models and is not sent), as {name: bytes} with names
+    relative to the folder that holds them all, and the name of the first file."""
+    found: dict[Path, bytes] = {}
+    todo = [path.resolve()]
+    while todo:
+        here = todo.pop()
+        if here in found:
+            continue
+        found[here] = here.read_bytes()
+        try:
+            base = tomllib.loads(found[here].decode("utf-8")).get("line", {}).get("extends")
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError, AttributeError):
+            base = None  # the worker's line check names what is wrong with it
+        if isinstance(base, str) and (here.parent / base).is_file():
+            todo.append((here.parent / base).resolve())
+    root = Path(os.path.commonpath([p.parent for p in found]))
+    return ({p.relative_to(root).as_posix(): b for p, b in found.items()},
+            path.resolve().relative_to(root).as_posix())
+
+
+def unpack(shipped: ShippedRun, store: Path, scratch: Path) -> Scenario:
+    """The scenario of a shipped run on a worker: its line files written under scratch (once
+    per content), its vendor FMUs taken from store, checked as `load_run_scenario` checks a
+    file. Raises ScenarioError."""
+    data = dict(shipped.scenario)
+    bundle = scratch
+    if shipped.line_files:
+        bundle = _write_bundle(shipped.line_files, scratch)
+    if shipped.vendor_fmus:
+        pans = data["pantograph"]
+        pans = [dict(pans)] if isinstance(pans, Mapping) else [dict(p) for p in pans]
+        for k, ref in shipped.vendor_fmus.items():
+            pans[k]["fmu"] = str(store / ref)
+        data["pantograph"] = pans
+    return checked_scenario(data, shipped.origin, bundle, shipped.overrides)
+
+
+def _write_bundle(files: Mapping[str, bytes], scratch: Path) -> Path:
+    h = hashlib.sha256()
+    for name in sorted(files):
+        h.update(name.encode() + b"\0" + files[name] + b"\0")
+    folder = scratch / f"lines-{h.hexdigest()[:REF_DIGITS]}"
+    if folder.is_dir():
+        return folder
+    scratch.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=scratch, prefix=".part-"))
+    for name, data in files.items():
+        (tmp / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp / name).write_bytes(data)
+    try:
+        tmp.rename(folder)
+    except OSError:  # another run of the same lines was faster: same content
+        import shutil
+
+        shutil.rmtree(tmp, ignore_errors=True)
+    return folder
