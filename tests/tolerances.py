@@ -70,3 +70,10 @@ MODAL_STATIC_ABS_M = 1e-6
 # carry relative errors of ~1e-9 (measured 1.6e-9); 1e-7 still tells any missed or doubled mode
 # apart (neighbouring eigenvalues differ by per cents).
 EIGENVALUE_REL = 1e-7
+
+# A sweep on dask workers that share no files with the client (issue 15) against the local
+# process pool: the same scenario data, line files and FMU bytes, so the same arithmetic; the
+# worker may run other builds of numpy/scipy (its own environment), whose round-off in the
+# solves stays far below this (measured: identical to the last bit with the same wheels).
+CLUSTER_POOL_REL = 1e-9
+CLUSTER_POOL_ABS = 1e-9  # statistics that are zero (contact loss %, uplift of no support)

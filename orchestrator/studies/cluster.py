@@ -94,7 +94,9 @@ def run_dask(todo, sweep, fmus, scheduler, report, stop) -> bool:
                     lost += 1
                     row = {"overrides": list(overrides), "status": "lost",
                            "error": f"{type(exc).__name__}: {exc}"}
+                fut.release()  # else a worker lost later would make the scheduler run it again
                 report(overrides, row)
+            del done
             if stop is not None and stop():
                 client.cancel(list(pending))
                 return False
