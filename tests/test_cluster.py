@@ -9,9 +9,10 @@
   from the worker plugin, the scheduler runs the lost point again, and every point is stored
   once.
 
-The worker's venv takes about a minute to make (pip from the package registry); it is kept
-under /tmp, named after a hash of the project's sources and the system Python's version, and
-reused by later sessions while the sources are the same.
+The worker's venv takes about 1.5 minutes to make (84 s measured: pip from the package
+registry, on 2 busy cores); it is kept under /tmp (~0.8 GB), named after a hash of the project's
+sources and the system Python's version, and reused by later sessions while the sources are the
+same: then the first test takes ~30 s, the second ~20 s (a dashboard on a free port each).
 """
 
 from __future__ import annotations
@@ -224,7 +225,7 @@ def test_a_worker_that_shares_no_files_with_the_client_completes_the_sweep(
     assert lines[1:] == [], f"the worker's user reaches the client's files: {lines[1:]}"
 
     with distributed.LocalCluster(n_workers=0, host="127.0.0.1", scheduler_port=0,
-                                  dashboard_address=None) as cluster:
+                                  dashboard_address=":0") as cluster:
         worker = subprocess.Popen(**_as_user(worker_user, [
             str(worker_venv / "bin" / "dask"), "worker", cluster.scheduler_address,
             "--nthreads", "1", "--nworkers", "1", "--no-dashboard", "--death-timeout", "60",
@@ -280,7 +281,7 @@ def test_a_worker_killed_mid_run_is_replaced_and_every_point_is_stored_once(
     said: list[str] = []
     result: dict = {}
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
-                                  host="127.0.0.1", dashboard_address=None) as cluster, \
+                                  host="127.0.0.1", dashboard_address=":0") as cluster, \
             distributed.Client(cluster.scheduler_address) as watch:
 
         def sweep_thread():
