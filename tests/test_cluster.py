@@ -9,10 +9,10 @@
   from the worker plugin, the scheduler runs the lost point again, and every point is stored
   once.
 
-The worker's venv takes about 1.5 minutes to make (84 s measured: pip from the package
-registry, on 2 busy cores); it is kept under /tmp (~0.8 GB), named after a hash of the project's
-sources and the system Python's version, and reused by later sessions while the sources are the
-same: then the first test takes ~30 s, the second ~20 s (a dashboard on a free port each).
+The worker's venv is made for each session (~10 s: a wheel of this checkout); the
+dependencies it uses come from a venv of the system Python kept in /tmp (~0.8 GB) by the hash
+of pyproject.toml, made once (~1.5 min: pip from the package registry). With it in place the
+first test takes ~30 s, the second ~20 s.
 """
 
 from __future__ import annotations
@@ -20,11 +20,13 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import pickle
 import pwd
 import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import textwrap
 import threading
 import time
@@ -95,18 +97,62 @@ def assert_same_statistics(table: pd.DataFrame, reference: pd.DataFrame) -> None
                                    atol=CLUSTER_POOL_ABS, err_msg=q)
 
 
+# -- a run as data ------------------------------------------------------------------------------
+VENDOR_PANTOGRAPH = """
+[[pantograph]]
+fmu = "../vendors/VendorMinPantograph.fmu"
+map = { wire_height = "z_wire", contact_force = "F_contact", head_height = "z_head", speed = "v_train" }
+parameters = { F_static = 120.0 }
+offset_m = 5.0
+"""
+
+
+def test_a_shipped_run_is_the_same_scenario_without_any_file_of_the_client(tmp_path):
+    """The point's scenario made on a "worker" from the shipped data alone, after the client's
+    folder is gone: the same scenario as the client's, its line files and its vendor FMU byte
+    for byte in the worker's folders."""
+    from orchestrator.scenario import load_run_scenario
+    from orchestrator.studies.shipping import FmuSet, ship_point, unpack
+    from vendor_min_fmu import NO_COMPILER, build_min_vendor_fmu
+
+    client = tmp_path / "client"
+    sweep = write_sweep(client, '"run.speed_km_h" = [250.0]')
+    if build_min_vendor_fmu(client / "vendors") is None:
+        pytest.skip(NO_COMPILER)
+    base = client / "scenarios" / "base.toml"
+    base.write_text(base.read_text().replace("[run]", VENDOR_PANTOGRAPH + "[run]"))
+    overrides = ("run.speed_km_h=250.0", "line.presag_per_mille=0.3")
+    expected, _ = load_run_scenario(base, overrides)
+    originals = {name: (client / name).read_bytes() for name in (
+        "lines/cluster.toml", "shared/stiff-droppers.toml", "vendors/VendorMinPantograph.fmu")}
+
+    fmus = FmuSet()
+    shipped = ship_point(base, overrides, fmus)
+    assert str(client) not in repr(shipped.scenario)  # no path of the client in the data
+    wire = pickle.dumps((shipped, fmus.files))  # as it travels
+    client.rename(tmp_path / "gone")
+    shipped, files = pickle.loads(wire)
+    store, scratch = tmp_path / "worker" / "fmus", tmp_path / "worker" / "lines"
+    FmuSet.write(files, store)
+    scenario = unpack(shipped, store, scratch)
+
+    line = Path(scenario.catenary["line"])
+    assert line.is_relative_to(scratch) and line.read_bytes() == originals["lines/cluster.toml"]
+    assert (line.parent.parent / "shared" / "stiff-droppers.toml").read_bytes() == \
+        originals["shared/stiff-droppers.toml"]  # where the line's extends finds it
+    vendor = Path(scenario.pantographs[1]["fmu"])
+    assert vendor.is_relative_to(store)
+    assert vendor.read_bytes() == originals["vendors/VendorMinPantograph.fmu"]
+    assert scenario.name == expected.name and scenario.origin == expected.origin
+    for field in ("speed_m_s", "start_m", "end_m", "time_step_s", "evaluation_spans",
+                  "cutoff_hz", "algorithm", "events", "record", "end_time_s", "warnings"):
+        assert getattr(scenario, field) == getattr(expected, field), field
+    assert {**scenario.catenary, "line": None} == {**expected.catenary, "line": None}
+    assert [{**p, "fmu": None} for p in scenario.pantographs] == \
+        [{**p, "fmu": None} for p in expected.pantographs]
+
+
 # -- the other user's worker --------------------------------------------------------------------
-def _sources_hash() -> str:
-    h = hashlib.sha256()
-    for name in PROJECT_FILES:
-        h.update(name.encode() + (REPO / name).read_bytes())
-    for package in PACKAGES:
-        for path in sorted((REPO / package).rglob("*")):
-            if path.is_file() and "__pycache__" not in path.parts:
-                h.update(str(path.relative_to(REPO)).encode() + b"\0" + path.read_bytes())
-    return h.hexdigest()[:16]
-
-
 def _copy_project(dest: Path) -> Path:
     dest.mkdir(parents=True)
     for name in PROJECT_FILES:
@@ -117,13 +163,8 @@ def _copy_project(dest: Path) -> Path:
     return dest
 
 
-@pytest.fixture(scope="session")
-def worker_venv() -> Path:
-    """A venv of the system Python with this checkout installed (not editable) and dask, kept
-    under /tmp by the sources' hash; readable by every user."""
-    if os.geteuid() != 0:
-        pytest.skip("needs root: the test creates a user and runs a dask worker as that user "
-                    "(as root, file modes would not stop the worker from reading anything)")
+def _system_python() -> str:
+    """The system Python's version ("Python-3.11.2"); skips when it cannot make the venv."""
     if not SYSTEM_PYTHON.exists():
         pytest.skip(f"{SYSTEM_PYTHON} is missing: no system Python for the worker's venv")
     probe = subprocess.run([str(SYSTEM_PYTHON), "-c", "import sys, venv, ensurepip; "
@@ -131,29 +172,60 @@ def worker_venv() -> Path:
     if probe.stdout.strip() != "True":
         pytest.skip(f"{SYSTEM_PYTHON} is older than 3.11 or has no venv/ensurepip: "
                     f"{probe.stdout.strip()} {probe.stderr.strip()}")
-    version = subprocess.run([str(SYSTEM_PYTHON), "--version"], capture_output=True,
-                             text=True).stdout.strip().replace(" ", "-")
-    venv = Path(f"/tmp/ocl-cosim-worker-venv-{_sources_hash()}-{version}")
-    ready = venv / "ocl-cosim-ready"
+    return subprocess.run([str(SYSTEM_PYTHON), "--version"], capture_output=True,
+                          text=True).stdout.strip().replace(" ", "-")
+
+
+def _pip(venv: Path, *args) -> None:
+    done = subprocess.run([str(venv / "bin" / "python"), "-m", "pip", *args],
+                          capture_output=True, text=True, timeout=VENV_TIMEOUT_S)
+    assert done.returncode == 0, f"pip {' '.join(args)} in {venv}:\n{done.stderr}"
+
+
+def _dependencies(version: str, src: Path) -> Path:
+    """A venv of the system Python with the project's dependencies and its cluster extra (not
+    the project), kept in /tmp by the hash of pyproject.toml: made once (~1.5 min)."""
+    key = hashlib.sha256((REPO / "pyproject.toml").read_bytes()).hexdigest()[:16]
+    deps = Path(f"/tmp/ocl-cosim-worker-deps-{key}-{version}")
+    ready = deps / "ocl-cosim-ready"
     if ready.exists():
-        return venv
-    shutil.rmtree(venv, ignore_errors=True)  # a half-made one of an earlier session
-    src = Path(f"/tmp/ocl-cosim-worker-src-{os.getpid()}")
-    shutil.rmtree(src, ignore_errors=True)
+        return deps
+    shutil.rmtree(deps, ignore_errors=True)  # a half-made one of an earlier session
+    t0 = time.perf_counter()
+    subprocess.run([str(SYSTEM_PYTHON), "-m", "venv", str(deps)], check=True,
+                   timeout=VENV_TIMEOUT_S)
+    _pip(deps, "install", "--quiet", f"{src}[cluster]")
+    _pip(deps, "uninstall", "--quiet", "--yes", "ocl-cosim")  # each session installs its own
+    deps.chmod(0o755)
+    ready.write_text(f"made in {time.perf_counter() - t0:.0f} s\n")
+    return deps
+
+
+@pytest.fixture(scope="session")
+def worker_venv():
+    """The worker's own venv, made with the system Python for this session, readable by every
+    user: this checkout installed into it (a wheel built from a copy, not editable), its
+    dependencies from the cached `_dependencies` venv (a .pth file puts them on its path)."""
+    if os.geteuid() != 0:
+        pytest.skip("needs root: the test creates a user and runs a dask worker as that user "
+                    "(as root, file modes would not stop the worker from reading anything)")
+    version = _system_python()
+    work = Path(tempfile.mkdtemp(prefix="ocl-cosim-worker-", dir="/tmp"))
     try:
-        _copy_project(src)
-        t0 = time.perf_counter()
-        subprocess.run([str(SYSTEM_PYTHON), "-m", "venv", str(venv)], check=True,
-                       timeout=VENV_TIMEOUT_S)
-        done = subprocess.run([str(venv / "bin" / "pip"), "install", "--quiet",
-                               f"{src}[cluster]"], capture_output=True, text=True,
-                              timeout=VENV_TIMEOUT_S)
-        assert done.returncode == 0, f"pip install of the project into {venv}:\n{done.stderr}"
-        ready.write_text(f"made in {time.perf_counter() - t0:.0f} s\n")
+        src = _copy_project(work / "src")
+        deps = _dependencies(version, src)
+        venv = work / "venv"
+        subprocess.run([str(SYSTEM_PYTHON), "-m", "venv", "--without-pip", str(venv)],
+                       check=True)
+        site, = (venv / "lib").glob("python3*/site-packages")
+        deps_site, = (deps / "lib").glob("python3*/site-packages")
+        (site / "ocl-cosim-dependencies.pth").write_text(f"{deps_site}\n")
+        _pip(deps, "install", "--quiet", "--no-deps", "--target", str(site), str(src))
+        shutil.rmtree(src)
+        work.chmod(0o755)
+        yield venv
     finally:
-        shutil.rmtree(src, ignore_errors=True)
-    venv.chmod(0o755)
-    return venv
+        shutil.rmtree(work, ignore_errors=True)
 
 
 @pytest.fixture()
@@ -227,7 +299,8 @@ def test_a_worker_that_shares_no_files_with_the_client_completes_the_sweep(
     with distributed.LocalCluster(n_workers=0, host="127.0.0.1", scheduler_port=0,
                                   dashboard_address=":0") as cluster:
         worker = subprocess.Popen(**_as_user(worker_user, [
-            str(worker_venv / "bin" / "dask"), "worker", cluster.scheduler_address,
+            str(worker_venv / "bin" / "python"), "-m", "distributed.cli.dask_worker",
+            cluster.scheduler_address,
             "--nthreads", "1", "--nworkers", "1", "--no-dashboard", "--death-timeout", "60",
             "--local-directory", str(worker_home / "dask")],
             env=env, cwd=worker_home, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
@@ -251,22 +324,21 @@ def test_a_worker_that_shares_no_files_with_the_client_completes_the_sweep(
     pool_table = pd.read_parquet(client_dir / "out-pool" / "results.parquet")
     assert_same_statistics(dask_table, pool_table)
     # the line files reached the worker: another line gives other statistics
-    assert not np.allclose(dask_table["std"], _preset_line_std(tmp_path), rtol=1e-3)
+    assert abs(dask_table["std"][0] / _preset_line_std(tmp_path) - 1) > 1e-3
     stored = sorted((client_dir / "out-dask" / "runs").glob("*.json"))
     assert len(stored) == 2 and all(json.loads(p.read_text())["status"] == "ok"
                                     for p in stored)
 
 
-def _preset_line_std(tmp_path: Path) -> list[float]:
-    """The sweep's points on the preset that the test's line file extends (direct driver)."""
-    from orchestrator.studies.sweep import load_sweep, run_sweep
+def _preset_line_std(tmp_path: Path) -> float:
+    """The sweep's first point on the preset that the test's line file extends (direct)."""
+    from orchestrator.studies.workers import run_point
 
-    folder = tmp_path / "preset"
-    sweep = write_sweep(folder, '"line.presag_per_mille" = [0.0, 0.5]')
-    (folder / "scenarios" / "base.toml").write_text(SHORT_BASE)
-    sweep.write_text(sweep.read_text().replace('driver = "fmu"', 'driver = "direct"'))
-    table = run_sweep(load_sweep(sweep), folder / "out", workers=2, say=lambda _: None)
-    return [row["metrics"][0]["std"] for row in table]
+    (tmp_path / "preset.toml").write_text(SHORT_BASE)
+    row = run_point(str(tmp_path / "preset.toml"), "direct", ("line.presag_per_mille=0.0",),
+                    None)
+    assert row["status"] == "ok", row
+    return row["metrics"][0]["std"]
 
 
 # -- a worker killed in the middle of a run -----------------------------------------------------
