@@ -389,3 +389,25 @@ def test_a_worker_killed_mid_run_is_replaced_and_every_point_is_stored_once(
 def _pid_and_executing(dask_worker) -> tuple[int, int]:
     """A worker's process id and how many tasks it is executing (`Client.run` on it)."""
     return os.getpid(), len(dask_worker.state.executing)
+
+
+# -- a worker with other code -------------------------------------------------------------------
+def test_a_worker_with_other_code_runs_nothing_and_nothing_is_stored(tmp_path, monkeypatch):
+    """The client's sources differ from the worker's (here: the client says so): every point
+    is reported lost with the reason, none is stored, the sweep says how to resume."""
+    from orchestrator.studies import cluster as cluster_module
+    from orchestrator.studies.sweep import load_sweep, run_sweep
+
+    sweep_file = write_sweep(tmp_path, '"run.speed_km_h" = [300.0]')
+    sweep_file.write_text(sweep_file.read_text().replace('driver = "fmu"', 'driver = "direct"'))
+    monkeypatch.setattr(cluster_module, "code_digest", lambda: "0123456789abcdef")
+    said: list[str] = []
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=":0") as cluster:
+        table = run_sweep(load_sweep(sweep_file), tmp_path / "out",
+                          scheduler=cluster.scheduler_address, say=said.append)
+    assert [r["status"] for r in table] == ["not run"]
+    assert not list((tmp_path / "out" / "runs").glob("*.json"))
+    lost = [line for line in said if "lost, not stored" in line]
+    assert len(lost) == 1 and "runs other ocl-cosim code than the client" in lost[0], said
+    assert "run the same command again to resume" in said[-1], said

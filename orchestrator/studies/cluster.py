@@ -3,16 +3,18 @@ goes out as data (`shipping.ShippedRun`), the FMUs once per worker through a wor
 (`FmuFiles`: also a worker that joins or restarts later gets them), and each run's row comes
 back to the client, which stores it (`sweep.run_sweep`). A run on a worker that dies is run
 again elsewhere by the scheduler (dask's rule for the tasks of a lost worker); a run whose
-task fails anyway (the scheduler gave up on it, a worker without the FMUs) is reported as
-"lost" and not stored, so the same command runs it again.
+task fails anyway (the scheduler gave up on it, a worker without the FMUs, a worker with other
+ocl-cosim code than the client's: `code_digest`) is reported as "lost" and not stored, so the
+same command runs it again.
 
-Call order: `run_dask(todo, sweep, fmus, scheduler, report, stop)` -> True when every point
-ran, False when `stop()` ended the sweep first or a point was lost; `report(overrides, row)` as
-for the process pool (`workers.run_pool`).
+Call order: `run_dask(todo, sweep, fmus, scheduler, report, stop, say)` -> True when every
+point ran, False when `stop()` ended the sweep first or a point was lost; `report(overrides,
+row)` as for the process pool (`workers.run_pool`).
 """
 
 from __future__ import annotations
 
+import hashlib
 import logging
 from pathlib import Path
 
@@ -47,8 +49,37 @@ class MissingFmus(RuntimeError):
     """A worker without the sweep's FMUs (its plugin did not run): the run is not a result."""
 
 
-def run_shipped(shipped: ShippedRun, driver: str, ours: dict[str, str]) -> dict:
-    """One point on a worker, from its data alone: its row."""
+class OtherCode(RuntimeError):
+    """A worker whose ocl-cosim is not the client's: its results would be another program's."""
+
+
+PACKAGES = ("orchestrator", "catenary_fmu", "pantograph_fmu")  # installed side by side
+_CODE: dict[str, str] = {}
+
+
+def code_digest() -> str:
+    """A hash of this installation's ocl-cosim sources (the three packages' .py and .toml
+    files, read as files: nothing is imported), the same on the client and its workers when
+    they run the same code."""
+    if "digest" not in _CODE:
+        root = Path(__file__).resolve().parents[2]
+        h = hashlib.sha256()
+        for package in PACKAGES:
+            for path in sorted((root / package).rglob("*")):
+                if path.suffix in (".py", ".toml") and "__pycache__" not in path.parts:
+                    h.update(path.relative_to(root).as_posix().encode() + b"\0")
+                    h.update(path.read_bytes() + b"\0")
+        _CODE["digest"] = h.hexdigest()[:16]
+    return _CODE["digest"]
+
+
+def run_shipped(shipped: ShippedRun, driver: str, ours: dict[str, str], code: str) -> dict:
+    """One point on a worker, from its data alone: its row. `code` is the client's
+    `code_digest()`: a worker with other code runs nothing."""
+    if code != code_digest():
+        raise OtherCode(f"worker {get_worker().address} runs other ocl-cosim code than the "
+                        f"client (sources {code_digest()}, the client's {code}): install the "
+                        "client's version on it (docs/sweeps.md)")
     local = Path(get_worker().local_directory)
     store = local / STORE
     refs = [*ours.values(), *shipped.vendor_fmus.values()]
@@ -61,7 +92,7 @@ def run_shipped(shipped: ShippedRun, driver: str, ours: dict[str, str]) -> dict:
                    fmus, stop=lambda: False)
 
 
-def run_dask(todo, sweep, fmus, scheduler, report, stop) -> bool:
+def run_dask(todo, sweep, fmus, scheduler, report, stop, say=log.info) -> bool:
     check_reachable(scheduler)
     try:
         client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
@@ -75,10 +106,17 @@ def run_dask(todo, sweep, fmus, scheduler, report, stop) -> bool:
         if fmus:
             fmu_set.add_ours({model: Path(p) for model, p in fmus.items()})
         if fmu_set.files:
+            size = sum(map(len, fmu_set.files.values()))
+            say(f"sending {len(fmu_set.files)} FMUs ({size / 1e6:.1f} MB) to the workers of "
+                f"{scheduler}, and to every worker that joins later")
             client.register_plugin(FmuFiles(fmu_set.files),
                                    name=f"ocl-cosim-fmus-{fmu_set.digest()}")
-        pending = {client.submit(run_shipped, s, sweep.driver, fmu_set.ours, pure=False): o
-                   for o, s in shipped}
+        if not client.scheduler_info().get("workers"):
+            say(f"no worker on {scheduler} yet: the runs wait for one (`dask worker "
+                f"{scheduler}` on a machine with ocl-cosim installed, docs/sweeps.md)")
+        code = code_digest()
+        pending = {client.submit(run_shipped, s, sweep.driver, fmu_set.ours, code, pure=False):
+                   o for o, s in shipped}
         lost = 0
         while pending:
             try:

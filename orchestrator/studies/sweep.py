@@ -164,10 +164,9 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, scheduler: st
         n_pans = max(len(load_run_scenario(sweep.base, o)[0].pantographs) for o, _ in todo)
         fmus = {k: str(v) for k, v in prepare_fmus(fmu_dir(), n_pans, say=say).items()}
     done = 0
+    paths = dict(todo)  # overrides -> where its row is stored
     stored: set[tuple[str, ...]] = set()
     t0 = time.perf_counter()
-
-    paths = dict(todo)
 
     def report(overrides, row):
         nonlocal done
@@ -194,7 +193,7 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, scheduler: st
     complete = True
     try:
         if todo and scheduler:
-            complete = _run_dask(todo, sweep, fmus, scheduler, report, stop)
+            complete = _run_dask(todo, sweep, fmus, scheduler, report, stop, say)
         elif todo:
             complete = run_pool(todo, sweep, fmus, workers, report, stop)
     except PoolError as exc:
@@ -211,13 +210,15 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, scheduler: st
     return table
 
 
-def _run_dask(todo, sweep, fmus, scheduler, report, stop) -> bool:
+def _run_dask(todo, sweep, fmus, scheduler, report, stop, say) -> bool:
     try:
-        from .cluster import run_dask
+        import distributed  # noqa: F401
     except ImportError:
         raise PoolError("--scheduler needs dask.distributed: pip install "
                         "'ocl-cosim[cluster]' (or 'dask[distributed]')") from None
-    return run_dask(todo, sweep, fmus, scheduler, report, stop)
+    from .cluster import run_dask
+
+    return run_dask(todo, sweep, fmus, scheduler, report, stop, say)
 
 
 def store_row(path: Path, row: dict) -> None:
