@@ -49,6 +49,10 @@ PROJECT_FILES = ("pyproject.toml", "README.md")
 VENV_TIMEOUT_S = 900  # pip install of the project and its dependencies (~1 min measured)
 WORKER_START_TIMEOUT_S = 120  # a dask worker imports and joins the scheduler (~5 s idle)
 SWEEP_TIMEOUT_S = 600  # a few short FMU runs (~2 s each idle) on a busy 2-core machine
+# A run of 345 m at 20 km/h (62 s simulated, 62 000 steps of 1 ms: ~75 s on an idle core) that
+# a stopped sweep must end long before: its worker is free again within this bound.
+LONG_RUN_AXES = '"run.speed_km_h" = [20.0]\n"run.end_m" = [400.0]'
+STOPPED_WITHIN_S = 30
 
 # The line of the sweeps below: a line definition file that extends a file in another folder,
 # which extends a preset; both change the line, so a worker without them would run another.
@@ -411,3 +415,44 @@ def test_a_worker_with_other_code_runs_nothing_and_nothing_is_stored(tmp_path, m
     lost = [line for line in said if "lost, not stored" in line]
     assert len(lost) == 1 and "runs other ocl-cosim code than the client" in lost[0], said
     assert "run the same command again to resume" in said[-1], said
+
+
+# -- a stopped sweep ----------------------------------------------------------------------------
+def test_a_stopped_sweep_stops_its_runs_on_the_workers(tmp_path):
+    """stop() (Ctrl-C) during a long run: the run stops on its worker at its next look at the
+    sweep's stop event, long before its end, and nothing of it is stored."""
+    from orchestrator.studies.sweep import load_sweep, run_sweep
+
+    sweep_file = write_sweep(tmp_path, LONG_RUN_AXES)
+    sweep_file.write_text(sweep_file.read_text().replace('driver = "fmu"', 'driver = "direct"'))
+    stop = threading.Event()
+    result: dict = {}
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=":0") as cluster, \
+            distributed.Client(cluster.scheduler_address) as watch:
+
+        def sweep_thread():
+            result["table"] = run_sweep(load_sweep(sweep_file), tmp_path / "out",
+                                        scheduler=cluster.scheduler_address,
+                                        say=lambda _: None, stop=stop.is_set)
+
+        thread = threading.Thread(target=sweep_thread, daemon=True)
+        thread.start()
+
+        def executing() -> int:
+            (_, (_, n)), = watch.run(_pid_and_executing).items()
+            return n
+
+        deadline = time.time() + WORKER_START_TIMEOUT_S
+        while time.time() < deadline and not executing():
+            time.sleep(0.1)
+        assert executing() == 1, "the run did not start"
+        stop.set()
+        thread.join(STOPPED_WITHIN_S)
+        assert not thread.is_alive(), "the stopped sweep did not return"
+        deadline = time.time() + STOPPED_WITHIN_S
+        while time.time() < deadline and executing():
+            time.sleep(0.1)
+        assert executing() == 0, f"the run still goes on {STOPPED_WITHIN_S} s after the stop"
+    assert [r["status"] for r in result["table"]] == ["not run"]
+    assert not list((tmp_path / "out" / "runs").glob("*.json"))

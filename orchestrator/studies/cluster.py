@@ -16,9 +16,11 @@ from __future__ import annotations
 
 import hashlib
 import logging
+import time
+import uuid
 from pathlib import Path
 
-from distributed import Client, get_worker, wait as dask_wait
+from distributed import Client, Event, get_worker, wait as dask_wait
 from distributed.diagnostics.plugin import WorkerPlugin
 
 from .shipping import FmuSet, ShippedRun, ship_point, unpack
@@ -73,9 +75,31 @@ def code_digest() -> str:
     return _CODE["digest"]
 
 
-def run_shipped(shipped: ShippedRun, driver: str, ours: dict[str, str], code: str) -> dict:
+class StopEvent:
+    """The sweep's stop as a worker sees it: the named dask Event, looked at once per
+    WATCH_INTERVAL_S at most (a run asks at every step)."""
+
+    def __init__(self, name: str):
+        self.event = Event(name)
+        self.next_look = 0.0
+        self.stopped = False
+
+    def __call__(self) -> bool:
+        now = time.monotonic()
+        if not self.stopped and now >= self.next_look:
+            self.next_look = now + WATCH_INTERVAL_S
+            try:
+                self.stopped = bool(self.event.is_set())
+            except Exception:  # noqa: BLE001 - no scheduler: the worker goes with it
+                pass
+        return self.stopped
+
+
+def run_shipped(shipped: ShippedRun, driver: str, ours: dict[str, str], code: str,
+                stop_event: str) -> dict:
     """One point on a worker, from its data alone: its row. `code` is the client's
-    `code_digest()`: a worker with other code runs nothing."""
+    `code_digest()`: a worker with other code runs nothing. The run stops at its next step
+    once the dask Event named `stop_event` is set (the sweep was stopped)."""
     if code != code_digest():
         raise OtherCode(f"worker {get_worker().address} runs other ocl-cosim code than the "
                         f"client (sources {code_digest()}, the client's {code}): install the "
@@ -89,7 +113,7 @@ def run_shipped(shipped: ShippedRun, driver: str, ours: dict[str, str], code: st
                           "(the FMU plugin did not run on it)")
     fmus = {model: str(store / ref) for model, ref in ours.items()} or None
     return run_row(lambda: unpack(shipped, store, local / SCRATCH), driver, shipped.overrides,
-                   fmus, stop=lambda: False)
+                   fmus, stop=StopEvent(stop_event))
 
 
 def run_dask(todo, sweep, fmus, scheduler, report, stop, say=log.info) -> bool:
@@ -114,9 +138,9 @@ def run_dask(todo, sweep, fmus, scheduler, report, stop, say=log.info) -> bool:
         if not client.scheduler_info().get("workers"):
             say(f"no worker on {scheduler} yet: the runs wait for one (`dask worker "
                 f"{scheduler}` on a machine with ocl-cosim installed, docs/sweeps.md)")
-        code = code_digest()
-        pending = {client.submit(run_shipped, s, sweep.driver, fmu_set.ours, code, pure=False):
-                   o for o, s in shipped}
+        code, stop_event = code_digest(), f"ocl-cosim-stop-{uuid.uuid4().hex}"
+        pending = {client.submit(run_shipped, s, sweep.driver, fmu_set.ours, code, stop_event,
+                                 pure=False): o for o, s in shipped}
         lost = 0
         while pending:
             try:
@@ -136,6 +160,7 @@ def run_dask(todo, sweep, fmus, scheduler, report, stop, say=log.info) -> bool:
                 report(overrides, row)
             del done
             if stop is not None and stop():
+                Event(stop_event, client=client).set()  # the runs in flight stop at a step
                 client.cancel(list(pending))
                 return False
         return not lost
