@@ -8,11 +8,15 @@
 - A worker killed in the middle of a run: its nanny starts a new worker, which gets the FMUs
   from the worker plugin, the scheduler runs the lost point again, and every point is stored
   once.
+- A shipped run (line file extending a file in another folder, a vendor FMU) is the client's
+  scenario again on a "worker" after the client's folder is gone; a worker with other code
+  stores nothing; a stopped sweep stops its run in flight on the worker.
 
-The worker's venv is made for each session (~10 s: a wheel of this checkout); the
+The worker's venv is made for each session (~10-15 s: a wheel of this checkout); the
 dependencies it uses come from a venv of the system Python kept in /tmp (~0.8 GB) by the hash
-of pyproject.toml, made once (~1.5 min: pip from the package registry). With it in place the
-first test takes ~30 s, the second ~20 s.
+of pyproject.toml, made once (~1-1.5 min: pip from the package registry). With it in place the
+other-user test takes ~25-50 s (2 + 2 FMU runs, a worker's start), the kill test ~20 s, the
+others ~5-15 s each, on 2 shared cores.
 """
 
 from __future__ import annotations
