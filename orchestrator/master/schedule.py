@@ -17,7 +17,7 @@ Times are snapped to the clock's ticks (`time_s / time_step_s` rounded); `Schedu
 per tick the leading pantograph's position and per step the speed and each pantograph's uplift
 change, all as arrays computed before the run starts, so a master only indexes them.
 
-Kinematics: the speed is piecewise linear in time between the events' breakpoints; each step
+Kinematics (`kinematics.py`, the one implementation, which Train.fmu runs too): the speed is piecewise linear in time between the events' breakpoints; each step
 moves the train by its mean speed (the speed at mid-step: exact for piecewise-linear speed with
 breakpoints on ticks) times the step, and that mean speed is what the models are told for the
 step. A step change at tick e acts from the step that starts at e; uplift changes likewise. The run ends
@@ -34,30 +34,11 @@ from typing import Sequence
 import numpy as np
 
 from ..scenario.events import SpeedEvent, UpliftEvent
+from .kinematics import lead_positions, ramp_values
 
 
 class ScheduleError(ValueError):
     pass
-
-
-def _ramp_values(times: np.ndarray, initial: float, events) -> np.ndarray:
-    """A piecewise-linear signal at `times` (in ticks; mid-step times give each step's mean
-    when the breakpoints are on ticks): `initial`, then each event (tick, ramp ticks, value) in
-    turn: from its tick the signal goes linearly, over the ramp, from the value it had there to
-    the event's value."""
-    times = np.asarray(times, float)
-    pieces = []  # (tick, ramp, start value, value)
-
-    def at(t, upto):
-        out = np.full(np.shape(t), float(initial))
-        for e, r, v0, v in pieces[:upto]:
-            frac = np.clip((t - e) / r, 0.0, 1.0) if r > 0 else 1.0
-            out = np.where(t >= e, v0 + frac * (v - v0), out)
-        return out
-
-    for e, r, v in events:
-        pieces.append((e, r, float(at(np.array(float(e)), len(pieces))), float(v)))
-    return at(times, len(pieces))
 
 
 @dataclass(frozen=True)
@@ -112,8 +93,7 @@ def build_schedule(start_m: float, end_m: float | None, speed_m_s: float, time_s
             n_steps = int(round((end_m - start_m) / (speed_m_s * dt)))
         if n_steps < 1:
             raise ScheduleError(f"end_m ({end_m:g}) must lie beyond start_m ({start_m:g})")
-        lead = start_m + speed_m_s * (np.arange(n_steps + 1) * dt)
-        step_speed = np.full(n_steps, float(speed_m_s))
+        lead, step_speed = lead_positions(start_m, speed_m_s, dt, n_steps)
     else:
         spec = [(tick(e.time_s), tick(e.ramp_s), e.speed_m_s) for e in speed_events]
         # the slowest speed bounds the duration: ticks enough to reach end_m at that speed
@@ -127,8 +107,7 @@ def build_schedule(start_m: float, end_m: float | None, speed_m_s: float, time_s
         if bound > max_ticks:
             raise ScheduleError(f"the run would take more than {max_ticks} steps of "
                                 f"{dt:g} s; check the speeds and end_m")
-        mean = _ramp_values(np.arange(bound) + 0.5, speed_m_s, spec)  # at mid-step
-        lead_all = start_m + np.concatenate(([0.0], np.cumsum(mean * dt)))
+        lead_all, mean = lead_positions(start_m, speed_m_s, dt, bound, spec)
         if end_time_s is None:
             reached = np.nonzero(lead_all >= end_m - 1e-9 * max(1.0, abs(end_m)))[0]
             n_steps = int(reached[0])
@@ -143,7 +122,7 @@ def build_schedule(start_m: float, end_m: float | None, speed_m_s: float, time_s
         spec = [(tick(e.time_s), tick(e.ramp_s), e.change_N) for e in uplift_events
                 if e.pantographs is None or k in e.pantographs]
         if spec:
-            change[:, k] = _ramp_values(np.arange(n_steps) + 0.5, 0.0, spec)
+            change[:, k] = ramp_values(np.arange(n_steps) + 0.5, 0.0, spec)
     for e in uplift_events:
         a = tick(e.time_s)
         applied.append({"time_s": a * dt, "uplift_change_N": e.change_N,
