@@ -1,4 +1,4 @@
-"""Building Catenary.fmu and Pantograph.fmu (`ocl-cosim build-fmus`).
+"""Building Catenary.fmu, Pantograph.fmu and Train.fmu (`ocl-cosim build-fmus`).
 
 What this module owns: bundling each model package with its slave script, building the FMU with
 pythonfmu's FmuBuilder (no external tool, state get/set and serialisation), post-processing the
@@ -14,7 +14,15 @@ slaves share) copied as `ocl_catenary_kit.py` / `ocl_pantograph_kit.py`, and `oc
 the counts fixed at build time and a SHA-256 of every bundled source file (the kit's included),
 of this module and of pythonfmu's version.
 
-Call order: `build_fmus(out_dir, slots, supports)` -> {"Catenary": path, "Pantograph": path};
+Train.fmu wraps no model package: its slave script is `build/ocl_train_slave.py` (never imported
+here), and it carries the kit as `ocl_train_kit.py` and the orchestrator's own train kinematics,
+`master/kinematics.py` (numpy only, importing nothing of ours), copied verbatim as
+`ocl_train_kinematics.py`: the FMU and the orchestrator's schedule run one implementation, and
+its hash in the build record makes Train.fmu stale when it changes. Its counts are the pantograph
+slots K and the speed-event slots E.
+
+Call order: `build_fmus(out_dir, slots, supports, events=4, models=None)` -> {model: path}
+(every model in SPECS unless `models` names some);
 `fmu_is_stale(path)` at any time (True when the FMU must be rebuilt). The command is
 `cli/build.py`.
 """
@@ -45,6 +53,8 @@ RECORD_ARCNAME = f"resources/{BUILD_RECORD}"
 SOURCE_SUFFIXES = (".py", ".toml")
 KIT_SOURCE = Path(__file__).with_name("slave_kit.py")  # copied into every FMU, never imported
 KIT_RECORD_NAME = "orchestrator/build/slave_kit.py"  # its key in the build record's sources
+KINEMATICS_SOURCE = Path(__file__).parents[1] / "master" / "kinematics.py"  # copied into Train
+TRAIN_SLAVE = Path(__file__).with_name("ocl_train_slave.py")  # Train.fmu's slave, never imported
 
 class FmuBuildError(RuntimeError):
     """An FMU could not be built; the message says which and why."""
@@ -55,55 +65,74 @@ class FmuSpec:
     """One FMU: its model identifier, the package it wraps and how that package is bundled."""
 
     model: str  # modelIdentifier and file stem
-    package: str  # the model package in this project (located, never imported)
-    bundle: str  # the unique name of its copy inside the FMU
+    package: str | None  # the model package in this project (located, never imported); None:
+    #                     no model package (Train: its slave and modules are the orchestrator's)
+    bundle: str | None  # the unique name of its copy inside the FMU
     kit: str  # the unique name of the slave kit's copy inside the FMU
-    slave: str  # the slave script, a file of the package
+    slave: str  # the slave script, a file of the package (or `slave_path`)
     exclude: tuple[str, ...] = ()  # modules of the package left out of the copy
-    counts: bool = False  # slot and support counts are fixed at build time
+    counts: tuple[str, ...] = ()  # counts fixed at build time ("slots", "supports", "events")
+    slave_path: Path | None = None  # the slave script when there is no package
+    modules: tuple[tuple[str, Path, str], ...] = ()  # (name in the FMU, file, record key):
+    #                                                  modules copied verbatim beside the slave
 
 
 SPECS = {
     "Catenary": FmuSpec("Catenary", "catenary_fmu", "ocl_catenary_core", "ocl_catenary_kit",
-                        "ocl_catenary_slave.py", exclude=("statics_cli.py",), counts=True),
+                        "ocl_catenary_slave.py", exclude=("statics_cli.py",),
+                        counts=("slots", "supports")),
     "Pantograph": FmuSpec("Pantograph", "pantograph_fmu", "ocl_pantograph_core",
                           "ocl_pantograph_kit", "ocl_pantograph_slave.py"),
+    "Train": FmuSpec("Train", None, None, "ocl_train_kit", "ocl_train_slave.py",
+                     counts=("slots", "events"), slave_path=TRAIN_SLAVE,
+                     modules=(("ocl_train_kinematics", KINEMATICS_SOURCE,
+                               "orchestrator/master/kinematics.py"),)),
 }
+DEFAULT_MODELS = ("Catenary", "Pantograph", "Train")
+DEFAULT_EVENTS = 4  # speed-event slots of Train.fmu
 
 
 # -- public interface ---------------------------------------------------------------------------
-def build_fmus(out_dir: str | os.PathLike, slots: int = 2, supports: int = 32) -> dict[str, Path]:
-    """Build Catenary.fmu (`slots` pantograph slots, `supports` support channels) and
-    Pantograph.fmu into out_dir; returns {model identifier: path}. Each file is replaced
-    atomically, so a reader never sees half an FMU."""
-    for name, value in (("slots", slots), ("supports", supports)):
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise FmuBuildError(f"{name}: expected an integer >= 1, got {value!r}")
+def build_fmus(out_dir: str | os.PathLike, slots: int = 2, supports: int = 32,
+               events: int = DEFAULT_EVENTS, models=None) -> dict[str, Path]:
+    """Build Catenary.fmu (`slots` pantograph slots, `supports` support channels),
+    Pantograph.fmu and Train.fmu (`slots` pantographs, `events` speed-event slots) into
+    out_dir, or only the `models` named; returns {model identifier: path}. Each file is
+    replaced atomically, so a reader never sees half an FMU."""
+    for name, value in (("slots", slots), ("supports", supports), ("events", events)):
+        low = 0 if name == "events" else 1
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            raise FmuBuildError(f"{name}: expected an integer >= {low}, got {value!r}")
+    wanted = DEFAULT_MODELS if models is None else tuple(models)
+    unknown = [m for m in wanted if m not in SPECS]
+    if unknown:
+        raise FmuBuildError(f"no FMU model {', '.join(unknown)} (expected {', '.join(SPECS)})")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    return {model: _build(spec, out, slots, supports) for model, spec in SPECS.items()}
+    counts = {"slots": slots, "supports": supports, "events": events}
+    return {model: _build(SPECS[model], out, counts) for model in wanted}
 
 
 def fmu_is_stale(path: str | os.PathLike, *, min_slots: int | None = None,
-                 min_supports: int | None = None) -> bool:
+                 min_supports: int | None = None, min_events: int | None = None) -> bool:
     """True when the FMU at `path` is missing, was not built by this module, or differs from
     what `build_fmus` would build now: a bundled source file, this builder or pythonfmu changed.
-    With min_slots / min_supports, also when a Catenary.fmu has fewer slots / support channels."""
+    With min_slots / min_supports / min_events, also when the FMU has fewer slots / support
+    channels / speed-event slots (each checked where the model has that count)."""
     record = read_build_record(path)
     if record is None or record.get("model") not in SPECS:
         return True
     spec = SPECS[record["model"]]
     try:
-        current = _record(spec, record.get("slots"), record.get("supports"))
+        current = _record(spec, {c: record.get(c) for c in spec.counts})
     except FmuBuildError as exc:
         log.warning("cannot tell whether %s is current: %s", path, exc)
         return True
     if current["digest"] != record.get("digest"):
         return True
-    if spec.counts:
-        if min_slots is not None and record["slots"] < min_slots:
-            return True
-        if min_supports is not None and record["supports"] < min_supports:
+    for count, least in (("slots", min_slots), ("supports", min_supports),
+                         ("events", min_events)):
+        if count in spec.counts and least is not None and record[count] < least:
             return True
     return False
 
@@ -142,30 +171,42 @@ def _bundled_files(spec: FmuSpec) -> dict[str, Path]:
     return files
 
 
-def _record(spec: FmuSpec, slots: int | None, supports: int | None) -> dict:
-    root = source_dir(spec.package)
-    sources = {f"{spec.package}/{rel}": _sha256(path.read_bytes())
-               for rel, path in _bundled_files(spec).items()}
-    slave = root / spec.slave
+def _slave_path(spec: FmuSpec) -> Path:
+    return spec.slave_path if spec.package is None else source_dir(spec.package) / spec.slave
+
+
+def _record(spec: FmuSpec, counts: dict) -> dict:
+    sources = {}
+    if spec.package is not None:
+        sources = {f"{spec.package}/{rel}": _sha256(path.read_bytes())
+                   for rel, path in _bundled_files(spec).items()}
+    slave = _slave_path(spec)
     if not slave.is_file():
         raise FmuBuildError(f"{slave}: the slave script is missing")
-    sources[f"{spec.package}/{spec.slave}"] = _sha256(slave.read_bytes())
+    slave_key = (f"{spec.package}/{spec.slave}" if spec.package is not None
+                 else f"orchestrator/build/{spec.slave}")
+    sources[slave_key] = _sha256(slave.read_bytes())
     sources[KIT_RECORD_NAME] = _sha256(_kit_source())
+    for _, path, key in spec.modules:
+        sources[key] = _sha256(_read_source(path))
     record = {"model": spec.model, "bundle": spec.bundle, "kit": spec.kit, "sources": sources,
               "builder": _sha256(Path(__file__).read_bytes() + Path(units.__file__).read_bytes()),
               "pythonfmu": _pythonfmu_version()}
-    if spec.counts:
-        record.update(slots=slots, supports=supports)
+    record.update({c: counts.get(c) for c in spec.counts})
     record["digest"] = _sha256(json.dumps(record, sort_keys=True).encode())
     record["ocl_cosim"] = __version__
     return record
 
 
 def _kit_source() -> bytes:
+    return _read_source(KIT_SOURCE)
+
+
+def _read_source(path: Path) -> bytes:
     try:
-        return KIT_SOURCE.read_bytes()
+        return path.read_bytes()
     except OSError as exc:
-        raise FmuBuildError(f"{KIT_SOURCE}: the slave kit cannot be read ({exc})") from None
+        raise FmuBuildError(f"{path}: a source of the FMU cannot be read ({exc})") from None
 
 
 def _sha256(data: bytes) -> str:
@@ -181,22 +222,25 @@ def _pythonfmu_version() -> str:
 
 
 # -- building -----------------------------------------------------------------------------------
-def _build(spec: FmuSpec, out: Path, slots: int, supports: int) -> Path:
+def _build(spec: FmuSpec, out: Path, counts: dict) -> Path:
     try:
         from pythonfmu.builder import FmuBuilder
     except ImportError:
         raise FmuBuildError("pythonfmu is not installed: pip install 'ocl-cosim[fmi]'") from None
-    record = _record(spec, slots, supports)
+    record = _record(spec, counts)
     target = out / f"{spec.model}.fmu"
     with tempfile.TemporaryDirectory(prefix=f"ocl-build-{spec.model}-") as tmp:
         stage = Path(tmp) / "stage"
         _stage(spec, stage, record)
         built = Path(tmp) / f"{spec.model}.fmu"
-        with isolated_imports((Path(spec.slave).stem, spec.bundle, spec.kit)):
+        names = (Path(spec.slave).stem, spec.kit, *(m for m, _, _ in spec.modules),
+                 *((spec.bundle,) if spec.bundle else ()))
+        files = ([stage / spec.bundle] if spec.bundle else []) + [
+            stage / f"{spec.kit}.py", *(stage / f"{m}.py" for m, _, _ in spec.modules),
+            stage / BUILD_RECORD]
+        with isolated_imports(names):
             try:
-                FmuBuilder.build_FMU(stage / spec.slave, dest=built,
-                                     project_files=[stage / spec.bundle, stage / f"{spec.kit}.py",
-                                                    stage / BUILD_RECORD],
+                FmuBuilder.build_FMU(stage / spec.slave, dest=built, project_files=files,
                                      needsExecutionTool=False, canGetAndSetFMUstate=True,
                                      canSerializeFMUstate=True)
             except Exception as exc:
@@ -216,16 +260,20 @@ def _build(spec: FmuSpec, out: Path, slots: int, supports: int) -> Path:
 def _stage(spec: FmuSpec, stage: Path, record: dict) -> None:
     """The files pythonfmu puts under resources/: slave script, core copy, kit copy (the file
     as it is, under the FMU's kit name), build record."""
-    bundle = stage / spec.bundle
-    for rel, path in _bundled_files(spec).items():
-        dest = bundle / rel
-        dest.parent.mkdir(parents=True, exist_ok=True)
-        if path.suffix == ".py":
-            dest.write_text(_rename_package(path, spec), encoding="utf-8")
-        else:
-            dest.write_bytes(path.read_bytes())
-    (stage / spec.slave).write_bytes((source_dir(spec.package) / spec.slave).read_bytes())
+    stage.mkdir(parents=True, exist_ok=True)
+    if spec.package is not None:
+        bundle = stage / spec.bundle
+        for rel, path in _bundled_files(spec).items():
+            dest = bundle / rel
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            if path.suffix == ".py":
+                dest.write_text(_rename_package(path, spec), encoding="utf-8")
+            else:
+                dest.write_bytes(path.read_bytes())
+    (stage / spec.slave).write_bytes(_slave_path(spec).read_bytes())
     (stage / f"{spec.kit}.py").write_bytes(_kit_source())
+    for name, path, _ in spec.modules:
+        (stage / f"{name}.py").write_bytes(_read_source(path))
     (stage / BUILD_RECORD).write_text(json.dumps(record, indent=1, sort_keys=True))
 
 

@@ -10,7 +10,7 @@ import os
 from pathlib import Path
 from typing import Mapping
 
-from ..build.fmus import build_fmus, fmu_is_stale, read_build_record
+from ..build.fmus import DEFAULT_EVENTS, build_fmus, fmu_is_stale, read_build_record
 
 log = logging.getLogger(__name__)
 
@@ -28,27 +28,32 @@ def fmu_dir(explicit: str | os.PathLike | None = None) -> Path:
     return REPO_FMU_DIR
 
 
-def stale_reasons(folder: Path, n_pantographs: int) -> list[str]:
+def stale_reasons(folder: Path, n_pantographs: int, models=MODELS,
+                  n_speed_events: int = 0) -> list[str]:
     """Why the FMUs in folder must be (re)built; empty when they are current."""
     reasons = []
-    for model in MODELS:
+    for model in models:
         path = folder / f"{model}.fmu"
         if not path.exists():
             reasons.append(f"{path.name} is missing")
-        elif fmu_is_stale(path, min_slots=n_pantographs if model == "Catenary" else None):
+        elif fmu_is_stale(path, min_slots=n_pantographs if model in ("Catenary", "Train")
+                          else None, min_events=n_speed_events):
             reasons.append(f"{path.name} is stale (other sources or builder, too few slots, or "
                            "not built by ocl-cosim)")
     return reasons
 
 
-def prepare_fmus(folder: Path, n_pantographs: int, say=log.info) -> dict[str, Path]:
-    """Catenary.fmu and Pantograph.fmu in folder, built first if missing or stale. Raises
+def prepare_fmus(folder: Path, n_pantographs: int, say=log.info, models=MODELS,
+                 n_speed_events: int = 0) -> dict[str, Path]:
+    """Our FMUs `models` (Catenary.fmu and Pantograph.fmu unless asked; "Train" for an SSP
+    export, with room for `n_speed_events`) in folder, built first if missing or stale. Raises
     build.fmus.FmuBuildError."""
-    reasons = stale_reasons(folder, n_pantographs)
+    reasons = stale_reasons(folder, n_pantographs, models, n_speed_events)
     if reasons:
         say(f"building FMUs into {folder}: {'; '.join(reasons)}")
-        return build_fmus(folder, slots=max(2, n_pantographs))
-    return {model: folder / f"{model}.fmu" for model in MODELS}
+        return build_fmus(folder, slots=max(2, n_pantographs),
+                          events=max(DEFAULT_EVENTS, n_speed_events), models=models)
+    return {model: folder / f"{model}.fmu" for model in models}
 
 
 def fmu_record(paths: Mapping[str, Path]) -> dict:
