@@ -197,9 +197,21 @@ class Catenary(kit.Slave):
     def _config(self) -> dict:
         p = self._params
         config = {key: p[name] for name, key in CONFIG_KEYS.items()}
+        config["line"] = self._line_path(p["line"])
         if p["presag_from_line"]:
             config["presag_per_mille"] = None
         return config
+
+    def _line_path(self, line: str) -> str:
+        """A relative line file that is not found from the working directory but is in this
+        FMU's resources (an SSP archive's Catenary.fmu carries its line there: `resources/lines/`,
+        orchestrator/runs/ssp.py) is taken from there; anything else as given."""
+        path = Path(str(line))
+        if self.resources and not path.is_absolute() and not path.exists():
+            bundled = Path(self.resources) / path
+            if bundled.is_file():
+                return str(bundled)
+        return line
 
     def _model(self):
         """The stepper for the current parameters: form-found on first use and again after a

@@ -1,5 +1,5 @@
 """The `ocl-cosim` command line: argument parsing, printing and progress (the only layer that
-prints). One module per command: build, run, sweep, optimize, validate (seed), inspect.
+prints). One module per command: build, run, sweep, optimize, validate (seed), inspect, export.
 
 Sub-commands come from two places: the orchestrator's own (registered below as they are built)
 and the `ocl_cosim.commands` entry points of the installed distribution, through which the model
@@ -16,10 +16,10 @@ import sys
 from importlib.metadata import entry_points
 
 from .. import __version__
-from . import build, inspect, optimize, run, sweep, validate
+from . import build, export, inspect, optimize, run, sweep, validate
 
 BUILT_IN = (build.register, run.register, sweep.register, optimize.register,
-            validate.register, inspect.register)
+            validate.register, inspect.register, export.register)
 
 ENTRY_POINT_GROUP = "ocl_cosim.commands"
 
