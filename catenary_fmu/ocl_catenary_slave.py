@@ -90,6 +90,7 @@ class Catenary(kit.Slave):
                         "presag_per_mille": 0.0, "contact_wire_tension": 0.0,
                         "messenger_wire_tension": 0.0, "element_length": 1.0,
                         "time_step": 0.001, "rho_inf": 1.0, "model": "full"}
+        self._params.update({f"pantograph_{k + 1}.start_force": 0.0 for k in range(K)})
         self._stepper = None
         self._model_key = None  # the parameters the stepper was set up with
         self._start_key = None  # the inputs of the static start
@@ -146,6 +147,11 @@ class Catenary(kit.Slave):
     def _declare_slots(self):
         for k in range(self.n_slots):
             p = f"pantograph_{k + 1}"
+            self._parameter(Real, f"{p}.start_force", f"Slot {k + 1}: the force of the static "
+                            "start when > 0 (0: the input force); for masters that cannot "
+                            "iterate the start with a pantograph that reports no force in "
+                            "initialisation (an SSP archive's vendor pantograph)", unit="N",
+                            min=0.0)
             self._input(f"{p}.x", self._x, k, "m", f"Slot {k + 1}: position along the line at "
                         "the start of the step (at its end: x + speed * h)")
             self._input(f"{p}.speed", self._speed, k, "m/s",
@@ -216,7 +222,8 @@ class Catenary(kit.Slave):
     def _model(self):
         """The stepper for the current parameters: form-found on first use and again after a
         parameter changed."""
-        key = tuple(sorted(self._params.items()))
+        key = tuple(sorted((k, v) for k, v in self._params.items()
+                           if not k.endswith(".start_force")))  # not the model's
         if self._stepper is not None and key == self._model_key:
             return self._stepper
         core = self._core
@@ -248,17 +255,23 @@ class Catenary(kit.Slave):
     def _static_start(self):
         """Form-finding (when due) and the static deflection under the current inputs."""
         stepper = self._model()
-        key = (self._x.tobytes(), self._force.tobytes(), self._speed.tobytes())
+        force = self._start_force()
+        key = (self._x.tobytes(), force.tobytes(), self._speed.tobytes())
         if key == self._start_key:
             return
         try:
-            stepper.initialize(self._x, self._force, self._speed)
+            stepper.initialize(self._x, force, self._speed)
         except Exception as exc:
             self._fail(f"static start failed (inputs pantograph_k.x = {self._x.tolist()} m, "
                        f"pantograph_k.force = {self._force.tolist()} N): {exc}")
         self._start_key = key
         self._wire_height_rate[:] = 0.0
         self._copy_outputs()
+
+    def _start_force(self) -> np.ndarray:
+        start = np.array([self._params[f"pantograph_{k + 1}.start_force"]
+                          for k in range(self.n_slots)])
+        return np.where(start > 0.0, start, self._force)
 
     def _copy_outputs(self):
         s = self._stepper
@@ -307,7 +320,8 @@ class Catenary(kit.Slave):
                 **{k[9:]: v for k, v in state.items() if k.startswith("core.dyn.")})
             arrays = [state[f"core.{i}"] for i in range(state["core.count"])]
             self._model().set_state((dyn, *arrays))
-            self._start_key = (self._x.tobytes(), self._force.tobytes(), self._speed.tobytes())
+            self._start_key = (self._x.tobytes(), self._start_force().tobytes(),
+                               self._speed.tobytes())
             self._prediction_copied = False  # the restored stepper predicts again when asked
 
 

@@ -70,3 +70,20 @@ MODAL_STATIC_ABS_M = 1e-6
 # carry relative errors of ~1e-9 (measured 1.6e-9); 1e-7 still tells any missed or doubled mode
 # apart (neighbouring eigenvalues differ by per cents).
 EIGENVALUE_REL = 1e-7
+
+# SSP archives run in libcosim (issue 14, tests/test_ssp.py). libcosim's fixed-step master holds
+# the inputs over each step, as our jacobi algorithm does, from the same static start (the
+# archive carries it as initial values): the contact-force standard deviations agree within 1 %
+# (measured 1e-5 relative on EN 50318 at 300 km/h over span 2: the same arithmetic, another
+# master). Against `ocl-cosim run` (the predicted-implicit master), the issue's 3 %: met by the
+# held archive on EN 50318 over span 2 (2.5 %, the Jacobi coupling's cost) and by the archive
+# with the catenary's prediction wired (`--coupling predicted`: 0.3 %) in the shorter windows
+# where held inputs cost 3 to 5 % (our own jacobi master as much; docs/fmus.md).
+SSP_JACOBI_STD_REL = 0.01
+SSP_RUN_STD_REL = 0.03
+# A vendor FMU without the prediction inputs takes held inputs in any archive. Our master's
+# predicted-explicit scheme against them, 0.84 s from a settled start: measured 3.5 % (our own
+# jacobi is 3.1 % off there); 5 % bounds the Jacobi coupling's cost in this short window.
+SSP_VENDOR_RUN_STD_REL = 0.05
+# The same archive run twice (copied elsewhere): the same arithmetic, bit for bit in practice.
+SSP_REPEAT_ABS_N = 1e-9

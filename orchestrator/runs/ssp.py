@@ -167,7 +167,10 @@ def export_ssp(scenario, fmus: Mapping[str, Path], out: str | os.PathLike,
         cat.parameters[f"pantograph_{k + 1}.x"] = float(x0[k])
         cat.parameters[f"pantograph_{k + 1}.speed"] = schedule.start_speed_m_s
         if start is not None and start.force_N is not None:
+            # the catenary's statics under the run's start forces whatever the pantograph
+            # reports in initialisation (a vendor FMU reports 0 N until its first step)
             cat.parameters[f"pantograph_{k + 1}.force"] = float(start.force_N[k])
+            cat.parameters[f"pantograph_{k + 1}.start_force"] = float(start.force_N[k])
 
     components = [cat, train]
     connections = []  # (start component, connector, end component, connector, (factor, offset))
@@ -207,7 +210,7 @@ def export_ssp(scenario, fmus: Mapping[str, Path], out: str | os.PathLike,
 
         def to_vendor(role):  # SI -> the vendor's unit: (role - offset) / scale
             scale, offset = conv.get(role, (1.0, 0.0))
-            return None if (scale, offset) == (1.0, 0.0) else (1.0 / scale, -offset / scale)
+            return None if (scale, offset) == (1.0, 0.0) else (1.0 / scale, 0.0 - offset / scale)
 
         def from_vendor(role):
             scale, offset = conv.get(role, (1.0, 0.0))
@@ -221,17 +224,18 @@ def export_ssp(scenario, fmus: Mapping[str, Path], out: str | os.PathLike,
             variable = comp.interface.variable(names["speed"])
             if variable.causality == "parameter":
                 scale, offset = conv.get("speed", (1.0, 0.0))
-                comp.parameters[names["speed"]] = (scenario.speed_m_s - offset) / scale
+                comp.parameters[names["speed"]] = _tidy((scenario.speed_m_s - offset) / scale)
             else:
                 link(train, "speed", comp, names["speed"], to_vendor("speed"))
         if "working_height" in names and nominal_height_m is not None:
             scale, offset = conv.get("working_height", (1.0, 0.0))
             comp.parameters.setdefault(names["working_height"],
-                                       (float(nominal_height_m) - offset) / scale)
+                                       _tidy((float(nominal_height_m) - offset) / scale))
         link(comp, names["contact_force"], cat, f"{s}.force", from_vendor("contact_force"))
-        notes.append(f"pantograph {k} ({pan.fmu.name}) is a vendor FMU: it starts as it starts "
-                     "in the importing tool (ocl-cosim run settles vendor pantographs before "
-                     "t = 0; SSP has no such step)")
+        notes.append(f"pantograph {k} ({pan.fmu.name}) is a vendor FMU: the catenary starts "
+                     "under the force it settled to before t = 0 in ocl-cosim run "
+                     "(pantograph_k.start_force), but the importing tool hands the catenary "
+                     "what the FMU reports in initialisation for the first step")
     for comp in components:
         for name in comp.parameters:
             v = comp.interface.variable(name)
@@ -261,6 +265,11 @@ def export_ssp(scenario, fmus: Mapping[str, Path], out: str | os.PathLike,
         raise RuntimeError(f"{out}: the archive written is not valid:\n  - "
                            + "\n  - ".join(problems))
     return Export(out, [c.name for c in components], len(connections), stop, dt, notes)
+
+
+def _tidy(value: float) -> float:
+    """A converted value without the last bit of rounding noise (300 km/h, not 299.99999...)."""
+    return float(f"{value:.15g}")
 
 
 def _refusals(scenario) -> list[str]:
@@ -490,39 +499,24 @@ def _with_lines(fmu: Path, line_files: Mapping[str, bytes]) -> bytes:
 
 # -- the export job -----------------------------------------------------------------------------
 def static_start(scenario, fmus: Mapping[str, Path]) -> StaticStart:
-    """The catenary's nominal height and, when every pantograph is ours, `ocl-cosim run`'s static
-    start (the FMUs through fmpy, in initialisation mode: form-finding and the fixed point,
-    about a second). Vendor pantographs are settled before t = 0 by `ocl-cosim run`, which an
-    archive cannot carry: then only the height."""
+    """`ocl-cosim run`'s static start of the scenario (`FmuSystem.static_start`: the FMUs
+    through fmpy in initialisation mode, form-finding and the fixed point; vendor pantographs
+    settled before t = 0 against the catenary's statics), and the catenary's nominal height."""
     from ..slaves.base import SlaveError
-    from ..slaves.opening import open_slave
     from .systems import fmu_system
 
+    system, _ = fmu_system(scenario, fmus)
     try:
-        if all("fmu" not in p for p in scenario.pantographs):
-            system, _ = fmu_system(scenario, fmus)
-            try:
-                schedule = schedule_of(scenario)
-                x0 = schedule.positions([p["offset_m"] for p in scenario.pantographs])[0]
-                tick = system.static_start(x0, schedule.start_speed_m_s, scenario.time_step_s)
-                height = system.cat.get_real(["nominal_contact_wire_height"])[0]
-            finally:
-                system.close()
-            return StaticStart(float(height), tuple(map(float, tick.contact_force_N)),
-                               tuple(map(float, tick.wire_height_m)))
-        slave = open_slave(fmus["Catenary"], "catenary")
-        try:
-            slave.set_parameters(fmu_catenary_parameters(scenario))
-            slave.enter_initialization(0.0)
-            height = slave.get_real(["nominal_contact_wire_height"])[0]
-            log = slave.last_log_lines()
-        finally:
-            slave.terminate()
+        schedule = schedule_of(scenario)
+        x0 = schedule.positions([p["offset_m"] for p in scenario.pantographs])[0]
+        tick = system.static_start(x0, schedule.start_speed_m_s, scenario.time_step_s)
+        height = system.cat.get_real(["nominal_contact_wire_height"])[0]
     except SlaveError as exc:
         raise ExportError(f"the FMUs refuse the scenario: {exc}") from None
-    if not height == height:  # NaN: the FMU logged why
-        raise ExportError("the catenary refuses the scenario's line: " + " ".join(log))
-    return StaticStart(float(height))
+    finally:
+        system.close()
+    return StaticStart(float(height), tuple(map(float, tick.contact_force_N)),
+                       tuple(map(float, tick.wire_height_m)))
 
 
 def export_scenario(scenario, fmu_folder: Path, out: Path, coupling: str = "held",
