@@ -39,7 +39,7 @@ from fmpy.validation import validate_fmu  # noqa: E402
 
 from orchestrator.build import fmus as fmu_build  # noqa: E402
 
-MODELS = ("Catenary", "Pantograph")
+MODELS = ("Catenary", "Pantograph", "Train")
 SPEED = 300 / 3.6  # m/s
 H = 1e-3  # s, the macro step of the coupled runs (the FMUs' default time_step)
 # FMI 2.0 status codes (fmi2Status)
@@ -251,6 +251,11 @@ def test_model_description_is_complete(fmus, model):
                 "presag_from_line", "presag_per_mille", "contact_wire_tension",
                 "messenger_wire_tension", "element_length", "time_step", "rho_inf"} <= names
         assert "support_33.x" not in names and "pantograph_3.x" not in names
+    elif model == "Train":
+        assert {"start_x", "start_speed", "time_step", "n_events", "event_1.time",
+                "event_4.ramp", "pantograph_1.offset", "pantograph_2.offset", "pantograph_1.x",
+                "pantograph_2.x", "speed"} <= names
+        assert "event_5.time" not in names and "pantograph_3.x" not in names
     else:
         assert {"preset", "n_masses", "mass_3", "stiffness_1", "damping_2", "static_force",
                 "aero_c2", "aero_c1", "aero_c0", "aero_mass", "contact_stiffness",
@@ -275,6 +280,8 @@ def test_runs_alone_in_fmpy_simulate_fmu(fmus, model):
         assert np.all(np.isfinite(result[name])), name
     if model == "Pantograph":  # against a wire held at its start value: the static force F0
         assert result["contact_force"] == pytest.approx(120.0, rel=1e-12)
+    elif model == "Train":  # its defaults: standing at x = 0
+        assert np.all(result["speed"] == 0.0) and np.all(result["pantograph_1.x"] == 0.0)
     else:  # slot 1 at the start of the line, unloaded: the wire at its support height
         assert result["pantograph_1.wire_height"] == pytest.approx(5.3, abs=1e-9)
         assert result["n_supports"][-1] == 11 and result["support_11.x"][-1] == 600.0
@@ -336,7 +343,16 @@ OUTPUTS = {"Catenary": ["pantograph_1.wire_height", "pantograph_1.wire_velocity"
 START = {"Catenary": {"pantograph_1__x": 25.0, "pantograph_1__speed": SPEED,
                       "pantograph_1__force": 150.0},
          "Pantograph": {"wire_height": 5.35, "speed": SPEED}}
-STEP = {"Catenary": _catenary_step, "Pantograph": _pantograph_step}
+def _train_step(t: Instance, i: int, x: float) -> np.ndarray:
+    t.fmu.doStep(i * H, H, noSetFMUStatePriorToCurrentPoint=False)
+    return t.real(*OUTPUTS["Train"])
+
+
+OUTPUTS["Train"] = ["pantograph_1.x", "pantograph_2.x", "speed"]
+START["Train"] = {"start_x": 25.0, "start_speed": SPEED, "n_events": 1, "event_1__time": 0.02,
+                  "event_1__speed": SPEED / 2, "event_1__ramp": 0.01,
+                  "pantograph_2__offset": 10.0}
+STEP = {"Catenary": _catenary_step, "Pantograph": _pantograph_step, "Train": _train_step}
 
 
 @pytest.mark.parametrize("model", MODELS)

@@ -123,6 +123,28 @@ def test_train_fmu_moves_the_pantographs_as_the_orchestrators_schedule(fmus):
     assert record["slots"] == 2 and record["events"] == fmu_build.DEFAULT_EVENTS
 
 
+def test_a_changed_kinematics_makes_train_fmu_stale(fmus, tmp_path, monkeypatch):
+    import dataclasses
+
+    train = fmus["Train"]
+    assert not fmu_build.fmu_is_stale(train, min_slots=2, min_events=4)
+    assert fmu_build.fmu_is_stale(train, min_slots=3)
+    assert fmu_build.fmu_is_stale(train, min_events=5)
+    assert not fmu_build.fmu_is_stale(fmus["Catenary"], min_events=5)  # it has no such count
+    copy = tmp_path / "kinematics.py"
+    copy.write_bytes(fmu_build.KINEMATICS_SOURCE.read_bytes())
+    spec = fmu_build.SPECS["Train"]
+    (name, _, key), = spec.modules
+    monkeypatch.setitem(fmu_build.SPECS, "Train",
+                        dataclasses.replace(spec, modules=((name, copy, key),)))
+    assert not fmu_build.fmu_is_stale(train)  # the same text
+    copy.write_text(copy.read_text() + "\n# edited\n")
+    assert fmu_build.fmu_is_stale(train)
+    with zipfile.ZipFile(train) as zf:  # the FMU runs the orchestrator's file, verbatim
+        assert zf.read("resources/ocl_train_kinematics.py") == \
+            fmu_build.KINEMATICS_SOURCE.read_bytes()
+
+
 # -- the archive ------------------------------------------------------------------------------------
 def test_en50318_300_archive_in_libcosim_matches_run_and_jacobi(fmus, tmp_path):
     """The Must-show case through the command line: `ocl-cosim export` and `ocl-cosim run` (auto

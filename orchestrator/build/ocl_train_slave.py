@@ -131,6 +131,12 @@ class Train(kit.Slave):
         return [(int(round(t / dt)), int(round(r / dt)), v) for t, r, v in events]
 
     def _static_start(self):
+        self._ensure_setup()
+        self._outputs_at(int(self._tick[0]))
+
+    def _ensure_setup(self):
+        """The event ticks and offsets for the current parameters (again after a change or a
+        state restore)."""
         p = self._params
         key = repr(sorted(p.items()))
         if key != self._key:
@@ -147,7 +153,6 @@ class Train(kit.Slave):
                                       for k in range(self.n_slots)])
             self._lead = self._speeds = None
             self._key = key
-        self._outputs_at(int(self._tick[0]))
 
     def _outputs_at(self, tick: int):
         if self._lead is None or tick + 1 >= self._speeds.size:
@@ -166,6 +171,7 @@ class Train(kit.Slave):
         if n < 1 or abs(ticks - n) > 1e-6 * max(1.0, ticks):
             return self._step_failed(current_time, step_size, ValueError(
                 f"the step must be a whole number of time_step = {dt:g} s"))
+        self._ensure_setup()
         self._tick[0] += n
         self._outputs_at(int(self._tick[0]))
         return True
@@ -175,7 +181,5 @@ class Train(kit.Slave):
         return {}
 
     def _restore_model_state(self, state: dict):
-        self._key = None
-        if self._mode != kit.INSTANTIATED:
-            self._static_start()
+        self._key = None  # set up again from the restored parameters at the next step
 

@@ -62,6 +62,9 @@ for _prefix, _uri in NS.items():
 OSP_ANNOTATION = "com.opensimulationplatform"
 SSD_NAME = "SystemStructure.ssd"
 COUPLINGS = ("held", "predicted")
+# every component's parameter set has this name: libcosim applies each component's first set,
+# ecos the set named at init (`EcosSimulation.init(parameter_set="initialValues")`)
+PARAMETER_SET = "initialValues"
 LINES_DIR = "lines"  # inside the archive's Catenary.fmu: resources/lines/
 _ABSOLUTE = re.compile(r"^(/|[A-Za-z]:[\\/]|\\\\|file:)")
 
@@ -368,7 +371,7 @@ def _ssd(scenario, components, connections, stop: float, dt: float) -> bytes:
 
 
 def _ssv(comp) -> bytes:
-    root = ET.Element(_q("ssv", "ParameterSet"), {"version": "1.0", "name": comp.name})
+    root = ET.Element(_q("ssv", "ParameterSet"), {"version": "1.0", "name": PARAMETER_SET})
     params = ET.SubElement(root, _q("ssv", "Parameters"))
     for name, value in comp.parameters.items():
         v = comp.interface.variable(name)
