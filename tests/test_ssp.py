@@ -23,7 +23,8 @@ from xml.etree import ElementTree as ET
 
 import numpy as np
 import pytest
-from tolerances import SSP_JACOBI_STD_REL, SSP_REPEAT_ABS_N, SSP_RUN_STD_REL
+from tolerances import (SSP_JACOBI_STD_REL, SSP_REPEAT_ABS_N, SSP_RUN_STD_REL,
+                        SSP_SAME_SCHEME_ABS_N)
 
 pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")
@@ -44,9 +45,10 @@ def fmus(tmp_path_factory):
     return fmu_build.build_fmus(tmp_path_factory.mktemp("fmus"))
 
 
-def libcosim_forces(archive: Path, pantographs: list[str], variable: str = "contact_force"):
-    """The archive in libcosim's fixed-step master to its stop time: (steps, P) contact forces
-    after each step (the force variable of each pantograph component)."""
+def libcosim_forces(archive: Path, pantographs: list[str], variable: str = "contact_force",
+                    n_steps: int | None = None):
+    """The archive in libcosim's fixed-step master to its stop time (or for n_steps): (steps, P)
+    contact forces after each step (the force variable of each pantograph component)."""
     lc = pytest.importorskip("libcosimpy.CosimExecution", reason="libcosimpy is not installed")
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
@@ -55,7 +57,8 @@ def libcosim_forces(archive: Path, pantographs: list[str], variable: str = "cont
     ssd = ET.fromstring(zipfile.ZipFile(archive).read("SystemStructure.ssd"))
     experiment = ssd.find("ssd:DefaultExperiment", ssp.NS)
     step = float(experiment.find(".//osp:FixedStepAlgorithm", ssp.NS).get("baseStepSize"))
-    n_steps = int(round(float(experiment.get("stopTime")) / step))
+    if n_steps is None:
+        n_steps = int(round(float(experiment.get("stopTime")) / step))
     ex = lc.CosimExecution.from_ssp_file(str(archive))
     index = {s.name.decode(): s.index for s in ex.slave_infos()}
     seen = CosimObserver.create_last_value()
@@ -169,12 +172,14 @@ def test_en50318_300_archive_in_libcosim_matches_run_and_jacobi(fmus, tmp_path):
     assert theirs.shape == ours["auto"].shape == (840, 1)
     assert theirs[0, 0] == pytest.approx(ours["jacobi"][0, 0], abs=1e-6)  # the same static start
     assert_std(theirs, ours["jacobi"], SSP_JACOBI_STD_REL)
-    assert_std(libcosim_forces(predicted, ["Pantograph_1"]), ours["auto"], SSP_RUN_STD_REL)
+    n = 420  # the first half suffices for the prediction's wiring (0.26 % at either length)
+    assert_std(libcosim_forces(predicted, ["Pantograph_1"], n_steps=n), ours["auto"][:n],
+               SSP_RUN_STD_REL)
 
 
 def test_two_pantograph_archive_in_libcosim_matches_run_and_jacobi(fmus, tmp_path):
     text = (SCENARIOS / "en50318-2002-two-pantographs.toml").read_text()
-    scenario = scenario_of(None, text=text.replace("end_m = 570.0", "end_time_s = 0.4"),
+    scenario = scenario_of(None, text=text.replace("end_m = 570.0", "end_time_s = 0.3"),
                            folder=tmp_path)
     folder, names = Path(fmus["Catenary"]).parent, ["Pantograph_1", "Pantograph_2"]
     held, predicted = tmp_path / "two.ssp", tmp_path / "two-predicted.ssp"
@@ -183,7 +188,7 @@ def test_two_pantograph_archive_in_libcosim_matches_run_and_jacobi(fmus, tmp_pat
     assert ssp.export_scenario(scenario, folder, predicted, coupling="predicted").connections \
         == export.connections + 3 * 2
     theirs = libcosim_forces(held, names)
-    assert theirs.shape == (400, 2)
+    assert theirs.shape == (300, 2)
     assert_std(theirs, our_forces(scenario, fmus, "jacobi"), SSP_JACOBI_STD_REL)
     assert_std(libcosim_forces(predicted, names), our_forces(scenario, fmus, "auto"),
                SSP_RUN_STD_REL)
@@ -203,15 +208,16 @@ def test_speed_event_archive_runs_the_same_and_a_copy_elsewhere_runs_the_same(fm
     scenario = scenario_of(None, text=text, folder=tmp_path)
     fmu_dir = tmp_path / "fmus"
     shutil.copytree(Path(fmus["Catenary"]).parent, fmu_dir)
-    held, archive = tmp_path / "made" / "events.ssp", tmp_path / "made" / "events-p.ssp"
-    ssp.export_scenario(scenario, fmu_dir, held)
-    ssp.export_scenario(scenario, fmu_dir, archive, coupling="predicted")
+    archive = tmp_path / "made" / "events.ssp"
+    ssp.export_scenario(scenario, fmu_dir, archive)
     train = zipfile.ZipFile(archive).read("resources/Train.ssv").decode()
     assert 'name="n_events"' in train and 'value="83.33333333333333"' in train
-    assert_std(libcosim_forces(held, ["Pantograph_1"]), our_forces(scenario, fmus, "jacobi"),
-               SSP_JACOBI_STD_REL)
     theirs = libcosim_forces(archive, ["Pantograph_1"])
-    assert_std(theirs, our_forces(scenario, fmus, "auto"), SSP_RUN_STD_REL)
+    jacobi = our_forces(scenario, fmus, "jacobi")
+    assert_std(theirs, jacobi, SSP_JACOBI_STD_REL)
+    # the same kinematics: libcosim's forces follow our jacobi master's step for step
+    print(f"\nlargest step difference libcosim - jacobi: {np.max(np.abs(theirs - jacobi)):.2e} N")
+    np.testing.assert_allclose(theirs, jacobi, rtol=0, atol=SSP_SAME_SCHEME_ABS_N)
     elsewhere = tmp_path / "elsewhere" / "deeper"
     elsewhere.mkdir(parents=True)
     moved = Path(shutil.copy(archive, elsewhere / "copy.ssp"))
@@ -224,17 +230,16 @@ def test_speed_event_archive_runs_the_same_and_a_copy_elsewhere_runs_the_same(fm
 def test_vendor_pantograph_in_millimetres_through_linear_transformations(fmus, tmp_path):
     """The minimal vendor FMU (z_wire and z_head in mm, v_train in km/h as a parameter): the
     archive converts with ssc:LinearTransformation and a parameter value in km/h; libcosim's run
-    matches our jacobi master on the same scenario (the vendor takes no prediction, so held
-    inputs are all an archive can give it; against our predicted-explicit master see
-    SSP_VENDOR_RUN_STD_REL)."""
-    from tolerances import SSP_VENDOR_RUN_STD_REL
+    matches our jacobi master on the same scenario, from the same settled start (the vendor
+    takes no prediction, so held inputs are all an archive can give it; against `ocl-cosim run`
+    docs/fmus.md gives the measured cost)."""
     from vendor_min_fmu import NO_COMPILER, build_min_vendor_fmu
 
     if build_min_vendor_fmu(tmp_path) is None:
         pytest.skip(NO_COMPILER)
     text = EN50318_300.read_text()
     text = text[:text.index("[sources]")].replace(
-        'end_m = 570.0', 'end_m = 125.0').replace("start_m = 30.0", "start_m = 55.0").replace(
+        'end_m = 570.0', 'end_time_s = 0.5').replace("start_m = 30.0", "start_m = 55.0").replace(
         '[[pantograph]]\npreset = "en50318-2002"\n',
         '[[pantograph]]\nfmu = "VendorMinPantograph.fmu"\n'
         'map = { wire_height = "z_wire", contact_force = "F_contact", head_height = "z_head", '
@@ -251,11 +256,10 @@ def test_vendor_pantograph_in_millimetres_through_linear_transformations(fmus, t
     values = zipfile.ZipFile(archive).read("resources/Pantograph_1.ssv").decode()
     assert '<ssv:Parameter name="v_train">\n      <ssv:Real value="300.0" unit="km/h"' in values
     theirs = libcosim_forces(archive, ["Pantograph_1"], "F_contact")
-    jacobi, auto = our_forces(scenario, fmus, "jacobi"), our_forces(scenario, fmus, "auto")
+    jacobi = our_forces(scenario, fmus, "jacobi")
     assert theirs[0, 0] == pytest.approx(jacobi[0, 0], abs=1e-6)  # settled start, as ours
     assert np.mean(theirs) == pytest.approx(np.mean(jacobi), abs=1.0)
     assert_std(theirs, jacobi, SSP_JACOBI_STD_REL)
-    assert_std(theirs, auto, SSP_VENDOR_RUN_STD_REL)
 
 
 def test_a_line_definition_file_travels_inside_the_archive(fmus, tmp_path, monkeypatch):

@@ -81,9 +81,11 @@ EIGENVALUE_REL = 1e-7
 # where held inputs cost 3 to 5 % (our own jacobi master as much; docs/fmus.md).
 SSP_JACOBI_STD_REL = 0.01
 SSP_RUN_STD_REL = 0.03
-# A vendor FMU without the prediction inputs takes held inputs in any archive. Our master's
-# predicted-explicit scheme against them, 0.84 s from a settled start: measured 3.5 % (our own
-# jacobi is 3.1 % off there); 5 % bounds the Jacobi coupling's cost in this short window.
-SSP_VENDOR_RUN_STD_REL = 0.05
+# libcosim's held inputs and our jacobi master are the same scheme on the same FMUs: over the
+# 0.3 s of the speed-event case the forces agree step by step to round-off amplified by the
+# stiff contact (50 N/mm); 1e-3 N is far below any physical difference. (Over longer runs a
+# dropper that slackens one step apart lets the difference grow to 0.2 N by 0.7 s: there only
+# the standard deviation is compared.)
+SSP_SAME_SCHEME_ABS_N = 1e-3
 # The same archive run twice (copied elsewhere): the same arithmetic, bit for bit in practice.
 SSP_REPEAT_ABS_N = 1e-9
