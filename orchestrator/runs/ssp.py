@@ -529,6 +529,14 @@ def export_scenario(scenario, fmu_folder: Path, out: Path, coupling: str = "held
     from .fmus import prepare_fmus
 
     n_events = sum(isinstance(e, SpeedEvent) for e in scenario.events)
+    out = Path(out)
+    if out.is_dir():
+        raise ExportError(f"--ssp {out}: a folder; expected the archive's file name")
+    try:  # before any work: the archive's folder can be written
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tempfile.TemporaryFile(dir=out.parent).close()
+    except OSError as exc:
+        raise ExportError(f"--ssp {out}: cannot write there ({exc.strerror or exc})") from None
     problems = _refusals(scenario)
     if problems:  # before any build
         raise ExportError("the scenario cannot be exported as SSP:\n  - "
