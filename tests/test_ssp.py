@@ -148,7 +148,7 @@ def test_a_changed_kinematics_makes_train_fmu_stale(fmus, tmp_path, monkeypatch)
             fmu_build.KINEMATICS_SOURCE.read_bytes()
 
 
-# -- the archive ------------------------------------------------------------------------------------
+# -- the archive --------------------------------------------------------------------------------
 def test_en50318_300_archive_in_libcosim_matches_run_and_jacobi(fmus, tmp_path):
     """The Must-show case through the command line: `ocl-cosim export` and `ocl-cosim run` (auto
     and jacobi) of the EN 50318 300 km/h scenario shortened to span 2."""

@@ -50,7 +50,7 @@ from ..problems import InputProblem
 from ..scenario.events import SpeedEvent, UpliftEvent
 from ..slaves.interface import read_interface
 from ..slaves.mapped import MappingError, check_mappings
-from .parameters import fmu_catenary_parameters, fmu_pantograph_parameters
+from .parameters import fmu_catenary_parameters
 from .systems import pantograph_fmus
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -129,8 +129,9 @@ def export_ssp(scenario, fmus: Mapping[str, Path], out: str | os.PathLike,
     Catenary, Pantograph and Train FMUs; `start`: the static start (the catenary's nominal
     height is our pantographs' working height, as `ocl-cosim run` gives them; the forces and
     wire heights are the initial values of the connected inputs, so that an importer's initial
-    value propagation starts at the fixed point); `coupling`: "held" (the plain interface: any fixed-step master holds it over the
-    step) or "predicted" (our pantographs also take the catenary's step prediction)."""
+    value propagation starts at the fixed point); `coupling`: "held" (the plain interface: any
+    fixed-step master holds it over the step) or "predicted" (our pantographs also take the
+    catenary's step prediction)."""
     if coupling not in COUPLINGS:
         raise ExportError(f"coupling: expected one of {', '.join(COUPLINGS)}, got {coupling!r}")
     out = Path(out)
