@@ -237,8 +237,15 @@ def judge(tables: dict[str, Tables], measures: dict | None = None) -> list[dict]
     return out
 
 
+def optimum(t: Tables, speed: float, confidence: float = 0.95) -> tuple[float, float, float]:
+    """(p*, lowest, highest pre-sag of the band of grid pre-sags not established worse than p*
+    (paired)) at one speed: the optimum of Fig. 9 with its band."""
+    return _optimum(_Judge({"x": t}, {"thresholds": {"insensitive_below": 0.0,
+                                                    "sensitive_above": 0.0},
+                                      "grid": {"confidence": confidence}}), "x", speed)
+
+
 def _optimum(J: _Judge, c: str, v: float) -> tuple[float, float, float]:
-    """(p*, lowest, highest pre-sag of the band of pre-sags not established worse than p*)."""
     t = J.t[c]
     i = t.i(v)
     best = t.presags[int(np.argmin(t.std[i]))]

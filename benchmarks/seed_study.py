@@ -1,0 +1,72 @@
+"""The seed pre-sag study's wall time with the full and the modal catenary, in one command
+(issue 12: today's 72-run grid, scenarios/sweeps/seed-presag.toml, is the target's yardstick).
+
+Runs the grid as sweeps (direct driver, the given number of worker processes) once with
+`run.catenary_model = "full"` and once with `"modal"`, each into its own temporary folder, and
+prints both wall times, their ratio and, for the modal path, how much of it the modes took (the
+eigen-analysis of each distinct line, one per tension class and pre-sag; cached on disk in
+$OCL_COSIM_CACHE, so a second modal pass shows the cached cost: --modal-twice).
+
+    OPENBLAS_NUM_THREADS=1 python benchmarks/seed_study.py [--grid quick|seed] [--workers 2]
+        [--modal-twice]
+
+--grid quick: base class, 200 and 330 km/h, pre-sag 0 / 0.2 / 0.5 (6 runs, a few minutes);
+--grid seed: the shipped study file's 72 runs (about 14 min with the full model on 2 cores).
+"""
+
+import argparse
+import os
+import tempfile
+import time
+from pathlib import Path
+
+from orchestrator.studies.sweep import Sweep, load_sweep, run_sweep
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def grid(name: str) -> Sweep:
+    if name == "seed":
+        return load_sweep(ROOT / "scenarios" / "sweeps" / "seed-presag.toml")
+    return Sweep(name="seed-quick", origin="benchmark", base=ROOT / "scenarios" / "seed-base-330.toml",
+                 driver="direct", axes=(("run.speed_km_h", (200.0, 330.0)),
+                                        ("line.presag_per_mille", (0.0, 0.2, 0.5))))
+
+
+def timed(sweep: Sweep, model: str, workers: int) -> tuple[float, list[dict]]:
+    s = Sweep(name=f"{sweep.name}-{model}", origin=sweep.origin, base=sweep.base,
+              driver=sweep.driver, axes=(*sweep.axes, ("run.catenary_model", (model,))))
+    out = Path(tempfile.mkdtemp(prefix=f"ocl-seed-bench-{model}-"))
+    t0 = time.perf_counter()
+    rows = run_sweep(s, out, workers, say=lambda m: None)
+    return time.perf_counter() - t0, rows
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--grid", choices=("quick", "seed"), default="quick")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--modal-twice", action="store_true",
+                    help="run the modal pass again with the modes cached")
+    args = ap.parse_args()
+    sweep = grid(args.grid)
+    n = len(sweep.points())
+    print(f"seed study grid {args.grid!r}: {n} runs, {args.workers} workers, BLAS threads "
+          f"{os.environ.get('OPENBLAS_NUM_THREADS', 'unpinned')}, mode cache "
+          f"{os.environ.get('OCL_COSIM_CACHE', '~/.cache/ocl-cosim')}")
+    t_full, rows_full = timed(sweep, "full", args.workers)
+    passes = [timed(sweep, "modal", args.workers)]
+    if args.modal_twice:
+        passes.append(timed(sweep, "modal", args.workers))
+    ok = sum(r.get("status") == "ok" for r in rows_full)
+    print(f"full:  {t_full:8.1f} s wall ({ok}/{n} ok)")
+    for k, (t, rows) in enumerate(passes):
+        stds = [(a["metrics"][0]["std"], b["metrics"][0]["std"]) for a, b in zip(rows_full, rows)
+                if a.get("status") == b.get("status") == "ok"]
+        worst = max((abs(b - a) / a for a, b in stds), default=float("nan"))
+        print(f"modal{' (modes cached)' if k else ''}: {t:8.1f} s wall, ratio full / modal "
+              f"{t_full / t:.2f}; largest std difference {100 * worst:.2f} %")
+
+
+if __name__ == "__main__":
+    main()
