@@ -40,6 +40,7 @@ wire_velocity, support_uplift, get_state / set_state); the state's u, v, a are m
 
 from __future__ import annotations
 
+import bisect
 import hashlib
 import logging
 import math
@@ -47,6 +48,7 @@ import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg
@@ -232,6 +234,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         self._mops: dict[float, _ModalOperator] = {}
         self._at_cache: dict[bytes, _At] = {}
         self._el_cache: dict[int, tuple] = {}
+        self._reset_step_caches()
         # the load wire's wave speed, for the reach of one step's compliance (_unit)
         w = self._s.wires[setup.load_wire]
         tension = float(np.median(np.abs(self._axial[w.name].N)))
@@ -511,6 +514,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
                                     load_x=x.copy(), load_f=f.copy())
         self._last = (x, f)
         self._base = None
+        self._fbase = self._rs_last = self._t1 = None
 
     def _next_state(self, st, dt, u1, v1, a1, slack, x1, f1) -> CatenaryState:
         return CatenaryState(time=st.time + dt, u=u1, v=v1, a=a1, slack=slack, load_x=x1,
@@ -540,13 +544,6 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         phi, _ = self._phi_at(x)
         return phi @ self._require().v
 
-    def support_uplift(self) -> np.ndarray:
-        st = self._require()
-        out = self._sup_Phi @ st.u
-        if st.load_x.size and np.any(st.load_f):
-            out = out + self._residual_at(st.load_x)[2] @ st.load_f
-        return out
-
     def dropper_forces(self) -> np.ndarray:
         st = self._require()
         bt = self._bt(st.u)
@@ -554,129 +551,412 @@ class ModalCatenaryDynamics(CatenaryDynamics):
             bt = bt + self._residual_at(st.load_x)[1] @ st.load_f
         return np.where(st.slack, 0.0, self.N0 + self.k_d * bt)
 
-    # --- stepping ------------------------------------------------------------------------------
-    def predict(self, dt: float, x1, f0, x0=None, loaded=None) -> Prediction:
-        """As `CatenaryDynamics.predict`. The state is handled as one (3, m) array [u; v; a]:
-        the predictors, the free end state and the committed state are a few operations on it."""
-        st, x1, f0, x0 = self._step_inputs(dt, x1, f0, x0)
-        op = self.operator(dt)
-        loaded = np.ones(x1.size, bool) if loaded is None else np.asarray(loaded, bool)
-        Hx, Xf, at1, unit = self._base_solve(st, op, x0, x1, f0, loaded)
-        Za, G, H, btZa = unit
-        slack = st.slack
-        if slack.any():
-            Zs, W, BmTs, N0s, kds, BtZs = self._slack_operator(op, slack)
-            u_c = Hx[0] + self.af * (st.u - Hx[0])  # (1 - a_f) u_hat + a_f u
-            c0 = N0s + kds * (BmTs @ u_c)  # the slack droppers' forces at u_c, removed
-            Y = np.empty((Za.shape[0], 1 + Za.shape[1]))
-            Y[:, 0] = Xf[2] + Zs @ c0
-            Y[:, 1:] = Za
-            corr = W @ (BmTs @ Y)
-            Y += Zs @ corr  # Woodbury: the slack droppers' stiffness removed
-            bt_free = self.BmT @ Xf[0]  # all taut, then the slack corrections (B^T Z_s known)
-            Za = Y[:, 1:]
-            Xf = Hx + op.cvec * Y[:, 0]
-            bt_free = bt_free + op.bdt2 * (BtZs @ (c0 + corr[:, 0]))
-            btZa = btZa + op.bdt2 * (BtZs @ corr[:, 1:])
-            phiZa = (at1.phi @ Za) * self._unit(op, at1, loaded)[5]  # loads far apart: 0
-            G, H = op.bdt2 * phiZa + at1.R * loaded, op.gdt * phiZa
-        else:
-            bt_free = self.BmT @ Xf[0]
-        wv = at1.phi @ Xf[:2].T  # (P, 2): heights and velocities of the free end state
-        return Prediction(dt=dt, x1=x1, w_free=at1.static + wv[:, 0], v_free=wv[:, 1], G=G,
-                          H=H, _parts=(st, Xf, None, None, Za, x1, bt_free, btZa))
+    def support_uplift(self) -> np.ndarray:
+        st = self._require()
+        out = self._sup_Phi @ st.u
+        if st.load_x.size and any(st.load_f.tolist()):
+            out = out + self._uplift_residual(st.load_x) @ st.load_f
+        return out
 
-    def _stacked(self, st) -> np.ndarray:
-        """The state as one (3, m) array (a view when the state was made by commit)."""
-        X = st.u.base
-        if X is not None and X.shape == (3, self.n_dofs) and st.v.base is X and st.a.base is X:
-            return X
-        return np.stack([st.u, st.v, st.a])
+    def _uplift_residual(self, x) -> np.ndarray:
+        """(S, P): the steady arms' residual uplift per unit load at x (the last positions'
+        kept: the step's own, see `_position`)."""
+        hit = self._rs_last
+        key = x.tobytes()
+        if hit is not None and hit[0] == key:
+            return hit[1]
+        e, coef = self._locate(x)
+        rs = np.empty((self._sup_Phi.shape[0], x.size))
+        for p, k in enumerate(e.tolist()):
+            rs[:, p] = coef[p] @ self._rs_element(k)
+        self._rs_last = (key, rs)
+        return rs
 
-    def _slack_operator(self, op, slack):
-        """(Z_s, (diag(1/w_s) - B_s^T Z_s)^-1, B_s^T, N0_s, k_s, B^T Z_s) of a set of slack droppers,
-        cached per step length: a set usually lasts many steps."""
-        key = slack.tobytes()
-        hit = op.slack_sets.get(key)
+    def _rs_element(self, k: int) -> np.ndarray:
+        hit = self._rs_el.get(k)
         if hit is None:
-            idx = np.nonzero(slack)[0]
-            Zs = np.ascontiguousarray(op.Z[:, idx])
-            small = np.diag(1.0 / op.d_slack[idx]) - op.BtZ[np.ix_(idx, idx)]
-            hit = (Zs, np.linalg.inv(small), np.ascontiguousarray(self.BmT[idx]),
-                   self.N0[idx], self.k_d[idx], np.ascontiguousarray(op.BtZ[:, idx]))
-            if len(op.slack_sets) > 64:
-                op.slack_sets.clear()
-            op.slack_sets[key] = hit
+            if len(self._rs_el) > 64:
+                self._rs_el.clear()
+            hit = self._rs_el[k] = np.ascontiguousarray(self._Rs[self._el_cols[k]])
         return hit
+
+    # --- stepping ------------------------------------------------------------------------------
+    # One step is a handful of numpy calls on preallocated arrays (docs/fast_catenary.md, "Cost"):
+    # the state is one (4, m) array [u; v; a; scratch], so that the free end state and the
+    # committed end state are one small matrix product each ([u_free; v_free; a_free] =
+    # A4 @ [u; v; a; a_free]); everything that depends on a load's position only is one
+    # vector-matrix product with a table per contact-wire element and step length (mode shapes,
+    # their S^-1 weighted copies, residual flexibilities, unit-load responses of the droppers);
+    # the slack droppers' Woodbury correction is worked out among the slack droppers (s x s) and
+    # applied to the state once, at the commit. The algorithm is the one before
+    # (modal_reference.py; tests/test_modal_step.py: the same numbers to round-off).
+
+    def _reset_step_caches(self) -> None:
+        self._tables: dict[float, _StepTables] = {}  # per step length (_step_tables)
+        self._tables_by_op: dict[int, _StepTables] = {}
+        self._all_loaded: dict[int, np.ndarray] = {}
+        self._rs_el: dict[int, np.ndarray] = {}
+        self._no_slack = np.zeros(self.k_d.size, bool).tobytes()
+        self._fbase = self._buf = self._rs_last = self._t1 = None
+
+    def predict(self, dt: float, x1, f0, x0=None, loaded=None) -> Prediction:
+        """As `CatenaryDynamics.predict`."""
+        st = self._state
+        if st is None or not (dt > 0 and math.isfinite(dt)):
+            self._step_inputs(dt, x1, f0, x0)  # raises the checks' own message
+        x1, f0 = _vec(x1), _vec(f0)
+        x0 = self._last[0] if x0 is None else _vec(x0)
+        if x0.shape != x1.shape:
+            x0 = x1
+        tab = self._tables.get(dt)
+        if tab is None:
+            tab = self._step_tables(dt)
+        P = x1.size
+        if loaded is None:
+            loaded = self._all_loaded.get(P)
+            if loaded is None:
+                loaded = self._all_loaded[P] = np.ones(P, bool)
+        else:
+            loaded = np.asarray(loaded, bool)
+        Xf, bt_free, pos = self._free_step(st, tab, x0, x1, f0, loaded)
+        wv = pos.phi @ Xf[:2].T  # (P, 2): the free end state's heights and velocities
+        if st.slack.tobytes() == self._no_slack:
+            return Prediction(dt=dt, x1=x1, w_free=pos.static + wv[:, 0], v_free=wv[:, 1],
+                              G=pos.G0, H=pos.H0,
+                              _parts=(st, Xf, pos, None, tab, x1, bt_free, pos.btZa0))
+        # slack droppers (Woodbury, in the space of the s slack droppers): their removed forces
+        # and stiffness give the correction Zs @ (zc0 + corr1 @ f1) of the end acceleration;
+        # zc0 is affine in [u; v; a; a0] (one product with the set's Q), corr1 in the loads
+        sl = self._slack_set(tab, st.slack)
+        X4 = self._stacked4(st)
+        X4[3] = Xf[2]
+        zc0 = sl.h0 + sl.Q @ X4.ravel()
+        Cm = np.empty((zc0.size, 1 + P))
+        Cm[:, 0] = zc0
+        np.matmul(sl.W1, pos.pzl[:, sl.idx].T, out=Cm[:, 1:])
+        pzs = pos.pz[:, sl.idx]  # (P, s): phi S^-1 b_s at the loads
+        PC = pzs @ Cm
+        BC = sl.bBtZs @ Cm
+        phiZa = pos.phiZa0 + (PC[:, 1:] if P == 1 else PC[:, 1:] * pos.near)
+        return Prediction(dt=dt, x1=x1, w_free=pos.static + wv[:, 0] + tab.bdt2 * PC[:, 0],
+                          v_free=wv[:, 1] + tab.gdt * PC[:, 0], G=tab.bdt2 * phiZa + pos.Rl,
+                          H=tab.gdt * phiZa,
+                          _parts=(st, Xf, pos, (sl.Zs, Cm), tab, x1, bt_free + BC[:, 0],
+                                  pos.btZa0 + BC[:, 1:]))
 
     def commit(self, pred: Prediction, f1, force: bool = False) -> bool:
         """As `CatenaryDynamics.commit` (one slack test instead of two)."""
-        st = pred._parts[0]
+        st, Xf, pos, fix, tab, x1, bt_free, btZa = pred._parts
         if st is not self._state:
             raise DynamicsError("commit() of a prediction made from another state")
-        f1 = np.atleast_1d(np.asarray(f1, float))
-        _, Xf, _, _, Za, x1, bt_free, btZa = pred._parts
-        slack = self.N0 + self.k_d * (bt_free + btZa @ f1) < 0.0
-        if not force and not np.array_equal(slack, st.slack):
+        f1 = _vec(f1)
+        slack = self._slack_test(bt_free, btZa, f1)
+        if not force and slack.tobytes() != st.slack.tobytes():
             self._state = CatenaryState(time=st.time, u=st.u, v=st.v, a=st.a, slack=slack,
                                         load_x=st.load_x, load_f=st.load_f)
             return False
-        X1 = Xf + self.operator(pred.dt).cvec * (Za @ f1)
-        self._state = CatenaryState(time=st.time + pred.dt, u=X1[0], v=X1[1], a=X1[2],
-                                    slack=slack, load_x=x1, load_f=f1)
+        X4 = self._stacked4(st)
+        a1 = X4[3]  # the state's scratch row: [u; v; a; a1] -> A4 -> the end state
+        t1 = f1 @ pos.phis1
+        np.add(Xf[2], t1, out=a1)
+        if fix is not None:
+            Zs, Cm = fix
+            a1 += Zs @ (Cm[:, 0] + Cm[:, 1:] @ f1)
+        X1 = np.empty_like(X4)
+        np.matmul(tab.A4, X4, out=X1[:3])
+        u1, v1, a1 = X1[0], X1[1], X1[2]
+        self._state = CatenaryState(time=st.time + pred.dt, u=u1, v=v1, a=a1, slack=slack,
+                                    load_x=x1, load_f=f1)
+        self._buf = (u1, v1, a1, X1)
+        self._t1 = (pos, f1.tobytes(), t1)  # the next step's start loads (same_af)
+        self._rs_last = (pos.key, pos.rs)
         self._last = (x1, f1)
         return True
 
+    def refine(self, pred: Prediction, f1) -> bool:
+        """As `CatenaryDynamics.refine`."""
+        st = pred._parts[0]
+        slack = self._slack_test(pred._parts[6], pred._parts[7], _vec(f1))
+        if slack.tobytes() == st.slack.tobytes():
+            return True
+        self._state = CatenaryState(time=st.time, u=st.u, v=st.v, a=st.a, slack=slack,
+                                    load_x=st.load_x, load_f=st.load_f)
+        return False
+
+    def _slack_test(self, bt_free, btZa, f1) -> np.ndarray:
+        """Which droppers a step with end forces f1 leaves slack."""
+        e = btZa @ f1
+        e += bt_free
+        e *= self.k_d
+        e += self.N0
+        return e < 0.0
+
+    def _slack_after(self, pred: Prediction, f1: np.ndarray) -> np.ndarray:
+        return self._slack_test(pred._parts[6], pred._parts[7], f1)
+
     def _end_state(self, pred: Prediction, f1: np.ndarray):
-        _, Xf, _, _, Za, *_ = pred._parts
-        X1 = Xf + self.operator(pred.dt).cvec * (Za @ f1)
+        st, Xf, pos, fix, tab = pred._parts[:5]
+        a1 = Xf[2] + f1 @ pos.phis1
+        if fix is not None:
+            a1 = a1 + fix[0] @ (fix[1][:, 0] + fix[1][:, 1:] @ f1)
+        X1 = tab.A4 @ np.vstack([st.u, st.v, st.a, a1])
         return X1[0], X1[1], X1[2], self._slack_after(pred, f1)
 
-    def _base_solve(self, st, op, x0, x1, f0, loaded):
+    def _stacked4(self, st) -> np.ndarray:
+        """The state as one (4, m) array [u; v; a; scratch] (the array itself when the state was
+        made by commit, else a new one)."""
+        b = self._buf
+        if b is not None and b[0] is st.u and b[1] is st.v and b[2] is st.a:
+            return b[3]
+        X4 = np.empty((4, self.n_dofs))
+        X4[0], X4[1], X4[2] = st.u, st.v, st.a
+        self._buf = (st.u, st.v, st.a, X4)
+        return X4
+
+    def _free_step(self, st, tab, x0, x1, f0, loaded):
         """The slack-independent part of a step (cached for the active-set iterations): the
-        predictors Hx = [u_hat; v_hat; 0], the free end state Xf = [u_free; v_free; a0] (all
-        taut, no end load) and the responses to unit end loads (these depend on the positions
-        only: cached with them)."""
-        key = (op.dt, x0.tobytes(), x1.tobytes(), f0.tobytes(), loaded.tobytes())
-        cached = self._base
-        if cached is not None and cached[1] == key and (
-                cached[0] is st or (np.array_equal(cached[0].u, st.u)
-                                    and np.array_equal(cached[0].v, st.v)
-                                    and np.array_equal(cached[0].a, st.a))):
-            return cached[2]
-        X = self._stacked(st)
-        Hx = op.A3 @ X
-        a0 = np.einsum("km,km->m", op.PX, X)
-        if self.af != 0.0 and np.any(f0):
-            a0 += f0 @ self._unit(op, self._at(x0), loaded)[4]
-        Xf = Hx + op.cvec * a0
-        at1 = self._at(x1)
-        out = (Hx, Xf, at1, self._unit(op, at1, loaded)[:4])
-        self._base = (st, key, out)
+        all-taut free end state Xf = [u_free; v_free; a0] (no end load), the droppers'
+        elongations there, and the end positions' tables."""
+        key = (tab.dt, x0.tobytes(), x1.tobytes(), f0.tobytes(), loaded.tobytes())
+        cached = self._fbase
+        if cached is not None and cached[1] == key:
+            c = cached[0]
+            if c is st or (c.u is st.u and c.v is st.v and c.a is st.a) or (
+                    np.array_equal(c.u, st.u) and np.array_equal(c.v, st.v)
+                    and np.array_equal(c.a, st.a)):
+                return cached[2]
+        X4 = self._stacked4(st)
+        a0 = X4[3]
+        np.einsum("km,km->m", tab.op.PX, X4[:3], out=a0)
+        if self.af != 0.0 and any(f0.tolist()):
+            pos0 = self._position(tab, x0, loaded)
+            t1 = self._t1  # the last commit's (1 - a_f) S^-1 phi^T f1: the same when a_f = 1/2
+            if tab.same_af and t1 is not None and t1[0] is pos0 and pos0.all_loaded and (
+                    t1[1] == f0.tobytes()):
+                a0 += t1[2]
+            else:
+                a0 += f0 @ pos0.phis_af
+        Xf = tab.A4 @ X4
+        out = (Xf, self.BmT @ Xf[0], self._position(tab, x1, loaded))
+        self._fbase = (st, key, out)
         return out
 
-    def _unit(self, op, at, loaded):
-        """Per step length at load positions: (Za (m, P) end-load accelerations, G, H, the
-        droppers' elongations per unit end load, a_f S^-1 phi (P, m) for the start loads,
-        which loads are near enough to couple within a step (P, P))."""
-        lkey = (op.dt, loaded.tobytes())
-        unit = at.per_dt.get(lkey)
-        if unit is None:
-            Za = np.zeros((self.n_dofs, at.e.size))
-            Za[:, loaded] = op.s_inv_1af[:, None] * at.phi[loaded].T
-            phiZa = at.phi @ Za
-            cols = self._el_cols[at.e]  # B^T of the unit responses from the per-DOF table
-            btZa = (np.matmul(at.coef[:, None, :], op.bt_unit[cols])[:, 0, :].T
-                    + at.Rb) * loaded
-            # One step's compliance between loads far apart is zero: in the full model S^-1
-            # decays along the wire over l = c sqrt(c_k / c_m) (7 cm at 1 ms), so loads more
-            # than STEP_REACH l (and one element) apart do not couple within a step; the
-            # truncated modal sum leaves ~1e-10 m/N there, a spurious coupling that the
-            # contact solve's brackets do not tolerate.
-            reach = STEP_REACH * op.reach_per_c * self._wave_speed + 1.0
-            near = np.abs(at.x[:, None] - at.x[None, :]) <= reach
-            phiZa = phiZa * near
-            unit = (Za, op.bdt2 * phiZa + at.R * loaded, op.gdt * phiZa, btZa,
-                    at.phi * op.s_inv_af, near)
-            at.per_dt[lkey] = unit
-        return unit
+    def _step_tables(self, dt: float) -> "_StepTables":
+        op = self.operator(dt)
+        tab = self._tables_by_op.get(id(op))
+        if tab is None or tab.op is not op:
+            af, b, g = self.af, self.nb, self.gamma
+            m, D = self.n_dofs, self.k_d.size
+            same_af = af == 1.0 - af
+            off = {}
+            at = 2 * m
+            for name, width in (("q", 1), ("R", 4), ("T", 4), ("bt", D), ("pz", D),
+                                ("af", 0 if same_af else m)):
+                off[name] = at
+                at += width
+            tab = _StepTables(
+                op=op, dt=op.dt,
+                A4=np.array([[1.0, dt, dt * dt * (0.5 - b), b * dt * dt],
+                             [0.0, 1.0, dt * (1 - g), g * dt], [0.0, 0.0, 0.0, 1.0]]),
+                cu=np.array([1.0, (1 - af) * dt, (1 - af) * dt * dt * (0.5 - b)]),
+                bdt2=op.bdt2, gdt=op.gdt, one_af=1.0 - af, same_af=same_af,
+                reach=STEP_REACH * op.reach_per_c * self._wave_speed + 1.0,
+                phiZ=self._P_cw @ op.Z, width=at, off=off, elements={}, positions={},
+                slack_sets={})
+            self._tables_by_op[id(op)] = tab
+        self._tables[dt] = tab
+        return tab
+
+    def _element_table(self, tab, k: int) -> np.ndarray:
+        """Per contact-wire element and step length, the (4, L) table whose product with a
+        load's Hermite coefficients gives everything a step needs at the load: mode shapes,
+        (1 - a_f) S^-1 times them, static height (q), residual flexibility R_e c (R), the unit
+        end load's phi (1 - a_f) S^-1 phi^T (T), the droppers' elongations per unit end load
+        with their residual part (bt), phi S^-1 b_d (pz) and, when a_f != 1 - a_f, a_f S^-1
+        times the mode shapes (af)."""
+        T = tab.elements.get(k)
+        if T is not None:
+            return T
+        op, o, m, D = tab.op, tab.off, self.n_dofs, self.k_d.size
+        cols = self._el_cols[k]
+        E = self._Phi[self._cw_rows[k]]
+        T = np.empty((4, tab.width))
+        T[:, :m] = E
+        np.multiply(E, op.s_inv_1af, out=T[:, m:2 * m])
+        T[:, o["q"]] = self.setup.q[self._cw_full[k]]
+        T[:, o["R"]:o["R"] + 4] = self._R_el[k].T
+        T[:, o["T"]:o["T"] + 4] = E @ T[:, m:2 * m].T
+        T[:, o["bt"]:o["bt"] + D] = op.bt_unit[cols] + self._Rb[cols]
+        T[:, o["pz"]:o["pz"] + D] = tab.phiZ[cols]
+        if not tab.same_af:
+            T[:, o["af"]:o["af"] + m] = E * op.s_inv_af
+        if len(tab.elements) > 32:
+            tab.elements.clear()
+        tab.elements[k] = T
+        return T
+
+    def _position(self, tab, x, loaded) -> "_Position":
+        """Everything a step needs at load positions x (one product per load with its element's
+        table), cached for the last few positions."""
+        key = x.tobytes()
+        hit = tab.positions.get((key, loaded.tobytes()))
+        if hit is not None:
+            return hit
+        P, m, o, D = x.size, self.n_dofs, tab.off, self.k_d.size
+        all_loaded = bool(loaded.all())
+        if P == 1:
+            k, c = self._hermite(float(x[0]))
+            e, coef = [k], np.array([c])
+        else:
+            e, coef = self._locate_uncached(x)
+            e = e.tolist()
+        rows = np.empty((P, tab.width))
+        rs = np.empty((self._sup_Phi.shape[0], P))
+        for p, k in enumerate(e):
+            np.dot(coef[p], self._element_table(tab, k), out=rows[p])
+            rs[:, p] = coef[p] @ self._rs_element(k)  # as _uplift_residual
+        phi = rows[:, :m]
+        phis = rows[:, m:2 * m]
+        if P == 1:
+            # R = c R_e c and phi (1 - a_f) S^-1 phi^T from the row's R and T blocks
+            q, r0, r1, r2, r3, t0, t1, t2, t3 = rows[0, o["q"]:o["q"] + 9].tolist()
+            c0, c1, c2, c3 = c
+            R = c0 * r0 + c1 * r1 + c2 * r2 + c3 * r3
+            t = (c0 * t0 + c1 * t1 + c2 * t2 + c3 * t3) if all_loaded else 0.0
+            Rl = np.array([[R if all_loaded else 0.0]])
+            phiZa0 = np.array([[t]])
+            G0 = np.array([[tab.bdt2 * t + Rl[0, 0]]])
+            H0 = np.array([[tab.gdt * t]])
+            near = np.ones((1, 1), bool)
+            static = np.array([q])
+        else:
+            # rows[q, R or T block] @ c_p: R[p, q] = c_p R_e c_q and phi_p (1 - a_f) S^-1
+            # phi_q for loads in one element (the residual flexibility is local: see _at)
+            RT = rows[:, o["R"]:o["R"] + 8].reshape(P, 2, 4) @ coef.T  # (q, 2, p)
+            ea = np.asarray(e)
+            same = ea[:, None] == ea[None, :]
+            near = np.abs(x[:, None] - x[None, :]) <= tab.reach
+            R = RT[:, 0, :].T * same
+            phiZa0 = RT[:, 1, :].T * same
+            for p, q in zip(*np.nonzero(near & ~same)):  # near loads in different elements
+                phiZa0[p, q] = phi[p] @ phis[q]
+            phiZa0 = phiZa0 * (near & loaded[None, :])
+            Rl = R * loaded
+            G0 = tab.bdt2 * phiZa0 + Rl
+            H0 = tab.gdt * phiZa0
+            static = rows[:, o["q"]].copy()
+        bt = rows[:, o["bt"]:o["bt"] + D].T
+        pz = rows[:, o["pz"]:o["pz"] + D]
+        if all_loaded:
+            phis1, btZa0, pzl = phis, bt, pz
+        else:
+            phis1, btZa0, pzl = phis * loaded[:, None], bt * loaded, pz * loaded[:, None]
+        pos = _Position(phi, phis1, phis if tab.same_af else rows[:, o["af"]:o["af"] + m],
+                        static, Rl, phiZa0, near, G0, H0, btZa0, pz, pzl, rs, key, all_loaded)
+        if len(tab.positions) > 8:
+            tab.positions.clear()
+        tab.positions[(key, loaded.tobytes())] = pos
+        return pos
+
+    def _hermite(self, xp: float):
+        """(element, cubic Hermite coefficients) of one position on the load wire: the same
+        numbers as `_locate_uncached`."""
+        lo, hi = self._xl[0], self._xl[-1]
+        if not (lo - 1e-9 <= xp <= hi + 1e-9):
+            raise DynamicsError(f"position x = {xp!r} m is off the line [{lo:g}, {hi:g}] m")
+        k = min(max(bisect.bisect_right(self._xl, xp) - 1, 0), len(self._xl) - 2)
+        xa, xb = self._xl[k], self._xl[k + 1]
+        xi = (xp - xa) / (xb - xa)
+        x2, x3, L = xi * xi, xi * xi * xi, self._cw_L0l[k]
+        return k, (1 - 3 * x2 + 2 * x3, L * (xi - 2 * x2 + x3), 3 * x2 - 2 * x3, L * (x3 - x2))
+
+    def _slack_set(self, tab, slack) -> "_SlackSet":
+        """The Woodbury operators of a set of slack droppers, cached per step length: a set
+        usually lasts many steps."""
+        key = slack.tobytes()
+        hit = tab.slack_sets.get(key)
+        if hit is None:
+            op = tab.op
+            idx = np.nonzero(slack)[0]
+            BtZss = op.BtZ[np.ix_(idx, idx)]
+            W = np.linalg.inv(np.diag(1.0 / op.d_slack[idx]) - BtZss)
+            BmTs = self.BmT[idx]
+            # zc0 = c0 + W (b_s^T a0 + b_s^T Z_s c0), c0 = N0_s + k_s b_s^T u_c: affine in
+            # [u; v; a; a0] (u_c = cu . [u; v; a])
+            IWB = np.eye(idx.size) + W @ BtZss
+            K1B = (IWB * self.k_d[idx]) @ BmTs
+            m = self.n_dofs
+            Q = np.empty((idx.size, 4 * m))
+            for j in range(3):
+                Q[:, j * m:(j + 1) * m] = K1B * tab.cu[j]
+            Q[:, 3 * m:] = W @ BmTs
+            hit = _SlackSet(idx=idx, Zs=np.ascontiguousarray(op.Z[:, idx]), h0=IWB @ self.N0[idx],
+                            Q=Q, W1=tab.one_af * W,
+                            bBtZs=np.ascontiguousarray(tab.bdt2 * op.BtZ[:, idx]))
+            if len(tab.slack_sets) > 64:
+                tab.slack_sets.clear()
+            tab.slack_sets[key] = hit
+        return hit
+
+
+def _vec(a) -> np.ndarray:
+    """a as a 1-D float array (itself when it is one)."""
+    if type(a) is np.ndarray and a.ndim == 1 and a.dtype == np.float64:
+        return a
+    return np.atleast_1d(np.asarray(a, float))
+
+
+@dataclass
+class _StepTables:
+    """Per step length, for the fast step: [u_free; v_free; a] = A4 @ [u; v; a; a_free]; the
+    droppers' u_c = cu . [u; v; a]; phi_j S^-1 Bm per contact-wire DOF (phiZ); the
+    per-element tables (`_element_table`, columns at `off`, `width` in all), positions and
+    slack sets met so far."""
+
+    op: _ModalOperator
+    dt: float
+    A4: np.ndarray
+    cu: np.ndarray
+    bdt2: float
+    gdt: float
+    one_af: float
+    same_af: bool  # a_f = 1 - a_f: the start loads' a_f S^-1 is the end loads' (1 - a_f) S^-1
+    reach: float  # loads farther apart than this do not couple within one step (see _unit)
+    phiZ: np.ndarray
+    width: int
+    off: dict
+    elements: dict
+    positions: dict
+    slack_sets: dict
+
+
+class _Position(NamedTuple):
+    """At the loads' positions, for one step length (`_position`)."""
+
+    phi: np.ndarray  # (P, m) mode shapes
+    phis1: np.ndarray  # (P, m) (1 - a_f) S^-1 phi, zero for loads that carry no end force
+    phis_af: np.ndarray  # (P, m) a_f S^-1 phi: the start loads
+    static: np.ndarray  # (P,) static heights
+    Rl: np.ndarray  # (P, P) residual flexibility among the loads, end-loaded columns
+    phiZa0: np.ndarray  # (P, P) phi (1 - a_f) S^-1 phi^T, near and end-loaded pairs
+    near: np.ndarray  # (P, P) loads near enough to couple within a step
+    G0: np.ndarray  # all-taut compliance and its velocity counterpart
+    H0: np.ndarray
+    btZa0: np.ndarray  # (D, P) dropper elongations per unit end load (all taut)
+    pz: np.ndarray  # (P, D) phi S^-1 b_d
+    pzl: np.ndarray  # the same, zero for loads that carry no end force
+    rs: np.ndarray  # (S, P) the steady arms' residual uplift per unit load
+    key: bytes  # the positions' bytes
+    all_loaded: bool
+
+
+@dataclass
+class _SlackSet:
+    """The Woodbury operators of one set of slack droppers s, for one step length."""
+
+    idx: np.ndarray
+    Zs: np.ndarray  # S^-1 b_s (m, s)
+    h0: np.ndarray  # (s,) and
+    Q: np.ndarray  # (s, 4 m): zc0 = h0 + Q [u; v; a; a0]
+    W1: np.ndarray  # (1 - a_f) (diag(1 / w_s) - b_s^T S^-1 b_s)^-1
+    bBtZs: np.ndarray  # (D, s) beta dt^2 b^T S^-1 b_s
