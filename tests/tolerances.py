@@ -59,6 +59,13 @@ FAST_STD_REL = 1e-2
 FAST_FORCE_ABS_N = 1.0
 FAST_UPLIFT_ABS_MM = 1.0
 
+# The modal core's fast step against the step it replaced (modal_reference.py): the same
+# algorithm with its operations grouped and ordered differently, so the two differ by round-off
+# only (measured ~1e-14 m on heights of metres, ~1e-11 N on dropper forces of ~100 N); what
+# issue 12 asks of the rewrite: 1e-12 m on heights, 1e-9 N on forces.
+MODAL_STEP_HEIGHT_ABS_M = 1e-12
+MODAL_STEP_FORCE_ABS_N = 1e-9
+
 # The static start with the residual flexibility: the kept modes plus the static correction of
 # the loads reproduce K^-1 F at the load point; what is left is the residual block's round-off
 # and the droppers' slack state (none at the static start here); 1 um is far below both models'

@@ -1,0 +1,134 @@
+"""The modal catenary's fast step (catenary_fmu/modal.py) against the step it replaced
+(catenary_fmu/modal_reference.py, the algorithm before issue 12's rewrite): the same numbers to
+round-off over a few hundred steps with slackening droppers, one and two loads, loads near each
+other, a load without end force, another rho_inf and a roll-back. No timing here
+(benchmarks/modal_step.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from catenary_fmu.catenary import MeshOptions
+from catenary_fmu.core import CatenaryStepper
+from catenary_fmu.dynamics import DynamicsOptions
+from catenary_fmu.line import load_line
+from catenary_fmu.modal import ModalCatenaryDynamics
+from catenary_fmu.modal_reference import ReferenceModalCatenaryDynamics
+from catenary_fmu.statics import form_find
+
+from tolerances import MODAL_STEP_FORCE_ABS_N, MODAL_STEP_HEIGHT_ABS_M
+
+
+@pytest.fixture(scope="module")
+def statics(tmp_path_factory):
+    """Three spans of the EN 50318:2002 line (1 m elements), form-found once; a mode cache of
+    this module's own."""
+    mp = pytest.MonkeyPatch()
+    mp.setenv("OCL_COSIM_CACHE", str(tmp_path_factory.mktemp("cache")))
+    path = tmp_path_factory.mktemp("lines") / "en50318-3-spans.toml"
+    path.write_text('[line]\nextends = "en50318-2002"\nname = "short-3"\n[spans]\ncount = 3\n')
+    yield form_find(load_line(str(path)), MeshOptions(element_length_m=1.0, dim=2))
+    mp.undo()
+
+
+def _pair(statics, rho_inf=1.0):
+    options = DynamicsOptions(rho_inf=rho_inf)
+    return (ModalCatenaryDynamics.from_statics(statics, options),
+            ReferenceModalCatenaryDynamics.from_statics(statics, options))
+
+
+def _forces(i, n):
+    """End forces with a large swing (the droppers near the loads go slack and taut again)."""
+    base = np.array([150.0 + 140.0 * np.sin(0.05 * i), 120.0 + 110.0 * np.cos(0.07 * i)])
+    return base[:n]
+
+
+def _outputs(dyn, x):
+    return (np.concatenate([dyn.wire_height(x), dyn.support_uplift()]),
+            dyn.wire_velocity(x), dyn.dropper_forces(), dyn.slack)
+
+
+def _compare(fast, ref, x, record):
+    (h_f, v_f, d_f, s_f), (h_r, v_r, d_r, s_r) = _outputs(fast, x), _outputs(ref, x)
+    np.testing.assert_allclose(h_f, h_r, rtol=0, atol=MODAL_STEP_HEIGHT_ABS_M)
+    np.testing.assert_allclose(v_f, v_r, rtol=0, atol=MODAL_STEP_HEIGHT_ABS_M / 1e-3)
+    np.testing.assert_allclose(d_f, d_r, rtol=0, atol=MODAL_STEP_FORCE_ABS_N)
+    np.testing.assert_array_equal(s_f, s_r)
+    record.append(s_r.copy())
+
+
+def _same_prediction(a, b, force_scale=300.0):
+    """Heights w_free + G f and velocities v_free + H f alike for end forces f up to
+    force_scale."""
+    tol = MODAL_STEP_HEIGHT_ABS_M
+    np.testing.assert_allclose(a.w_free, b.w_free, rtol=0, atol=tol)
+    np.testing.assert_allclose(a.G * force_scale, b.G * force_scale, rtol=0, atol=tol)
+    np.testing.assert_allclose(a.v_free, b.v_free, rtol=0, atol=tol / 1e-3)
+    np.testing.assert_allclose(a.H * force_scale, b.H * force_scale, rtol=0, atol=tol / 1e-3)
+
+
+def _exercised(record):
+    """The run went through the slack branch with changing sets of slack droppers."""
+    slack = np.array(record)
+    changes = int(np.sum(np.any(slack[1:] != slack[:-1], axis=1)))
+    assert slack.any(axis=1).mean() > 0.3 and changes >= 5, (slack.any(axis=1).mean(), changes)
+
+
+@pytest.mark.parametrize("x0, speed, rho_inf", [
+    ((40.0, 80.0), 83.3, 1.0),  # two pantographs 40 m apart, 300 km/h
+    ((40.0,), 83.3, 1.0),  # one
+    ((40.0, 41.3), 60.0, 1.0),  # two loads within one step's reach, in neighbouring elements
+    ((40.0, 40.4), 60.0, 1.0),  # two loads in one element
+    ((40.0, 80.0), 83.3, 0.8),  # numerical damping: a_f != 1 - a_f
+], ids=["two-apart", "one", "two-near", "one-element", "rho-0.8"])
+def test_step_gives_the_reference_numbers(statics, x0, speed, rho_inf):
+    """step() (predict / commit with the active-set retries) as the direct driver uses it, and
+    each step's prediction (w_free, G, v_free, H: what the master's contact solve reads)."""
+    fast, ref = _pair(statics, rho_inf)
+    dt, x = 1e-3, np.array(x0)
+    f = _forces(0, x.size)
+    for dyn in (fast, ref):
+        dyn.initialize(x, f)
+    record = []
+    for i in range(1, 401):
+        x1, f1 = x + speed * dt, _forces(i, x.size)
+        _same_prediction(fast.predict(dt, x1, f, x), ref.predict(dt, x1, f, x))
+        for dyn in (fast, ref):
+            dyn.step(dt, x, x1, f, f1)
+        _compare(fast, ref, x1, record)
+        x, f = x1, f1
+    _exercised(record)
+
+
+def test_predictions_and_roll_back_give_the_reference_numbers(statics):
+    """The FMU's pattern (CatenaryStepper): predictions with a slot that carries no force (its
+    `loaded` false), refined with the likely end forces, committed or stepped again; the
+    predictions' w_free, G, v_free, H compared every step; a roll-back (get_state / set_state)
+    in the middle, after which the prediction is made from an equal, not the same, state."""
+    fast, ref = _pair(statics)
+    steppers = [CatenaryStepper(d, 2) for d in (fast, ref)]
+    speed = np.array([83.3, 83.3])
+    for s in steppers:
+        s.initialize([40.0, 90.0], [150.0, 0.0], speed)
+    record, saved = [], None
+    for i in range(1, 301):
+        f = np.array([150.0 + 140.0 * np.sin(0.05 * i), 0.0 if i < 150 else 90.0])
+        rate = np.array([140.0 * 0.05 * np.cos(0.05 * i) / 1e-3, 0.0])
+        if i == 200:  # an equal, not the same, state: the prediction is made again from it
+            for s in steppers:
+                s.set_state(s.get_state())
+        for s in steppers:
+            s.w_free  # the stepper's prediction for its next step, made when first read
+        _same_prediction(steppers[0]._pred, steppers[1]._pred)
+        for s in steppers:
+            s.do_step(1e-3, s._x, speed, f, rate)
+        _compare(fast, ref, steppers[1]._x, record)
+        np.testing.assert_allclose(steppers[0].wire_height, steppers[1].wire_height, rtol=0,
+                                   atol=MODAL_STEP_HEIGHT_ABS_M)
+        if i == 100:
+            saved = [s.get_state() for s in steppers]
+        if i == 120:  # back to step 100, and on from there with other forces
+            for s, state in zip(steppers, saved):
+                s.set_state(state)
+    _exercised(record)
