@@ -566,10 +566,19 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         if hit is not None and hit[0] == key:
             return hit[1]
         e, coef = self._locate(x)
-        rs = np.empty((self._sup_Phi.shape[0], x.size))
-        for p, k in enumerate(e.tolist()):
-            rs[:, p] = coef[p] @ self._rs_element(k)
+        rs = self._rs_of(e.tolist(), coef)
         self._rs_last = (key, rs)
+        return rs
+
+    def _rs_of(self, e: list, coef: np.ndarray) -> np.ndarray:
+        """(S, P): the steady arms' residual uplift per unit load at elements e, Hermite
+        coefficients coef (P, 4); one function for the step and the state's outputs (the same
+        numbers whichever computed them)."""
+        if len(e) == 1:
+            return (coef @ self._rs_element(e[0])).T
+        rs = np.empty((self._sup_Phi.shape[0], len(e)))
+        for p, k in enumerate(e):
+            rs[:, p] = coef[p] @ self._rs_element(k)
         return rs
 
     def _rs_element(self, k: int) -> np.ndarray:
@@ -798,12 +807,12 @@ class ModalCatenaryDynamics(CatenaryDynamics):
     def _position(self, tab, x, loaded) -> "_Position":
         """Everything a step needs at load positions x (one product per load with its element's
         table), cached for the last few positions."""
-        key = x.tobytes()
-        hit = tab.positions.get((key, loaded.tobytes()))
+        key, lkey = x.tobytes(), loaded.tobytes()
+        hit = tab.positions.get((key, lkey))
         if hit is not None:
             return hit
         P, m, o, D = x.size, self.n_dofs, tab.off, self.k_d.size
-        all_loaded = bool(loaded.all())
+        all_loaded = lkey == b"\x01" * P
         if P == 1:
             k, c = self._hermite(float(x[0]))
             e, coef = [k], np.array([c])
@@ -811,23 +820,18 @@ class ModalCatenaryDynamics(CatenaryDynamics):
             e, coef = self._locate_uncached(x)
             e = e.tolist()
         rows = np.empty((P, tab.width))
-        rs = np.empty((self._sup_Phi.shape[0], P))
         for p, k in enumerate(e):
             np.dot(coef[p], self._element_table(tab, k), out=rows[p])
-            rs[:, p] = coef[p] @ self._rs_element(k)  # as _uplift_residual
         phi = rows[:, :m]
         phis = rows[:, m:2 * m]
         if P == 1:
             # R = c R_e c and phi (1 - a_f) S^-1 phi^T from the row's R and T blocks
             q, r0, r1, r2, r3, t0, t1, t2, t3 = rows[0, o["q"]:o["q"] + 9].tolist()
             c0, c1, c2, c3 = c
-            R = c0 * r0 + c1 * r1 + c2 * r2 + c3 * r3
+            R = (c0 * r0 + c1 * r1 + c2 * r2 + c3 * r3) if all_loaded else 0.0
             t = (c0 * t0 + c1 * t1 + c2 * t2 + c3 * t3) if all_loaded else 0.0
-            Rl = np.array([[R if all_loaded else 0.0]])
-            phiZa0 = np.array([[t]])
-            G0 = np.array([[tab.bdt2 * t + Rl[0, 0]]])
-            H0 = np.array([[tab.gdt * t]])
-            near = np.ones((1, 1), bool)
+            Rl, phiZa0, G0, H0 = np.array([[[R]], [[t]], [[tab.bdt2 * t + R]], [[tab.gdt * t]]])
+            near = _NEAR_1
             static = np.array([q])
         else:
             # rows[q, R or T block] @ c_p: R[p, q] = c_p R_e c_q and phi_p (1 - a_f) S^-1
@@ -852,10 +856,11 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         else:
             phis1, btZa0, pzl = phis * loaded[:, None], bt * loaded, pz * loaded[:, None]
         pos = _Position(phi, phis1, phis if tab.same_af else rows[:, o["af"]:o["af"] + m],
-                        static, Rl, phiZa0, near, G0, H0, btZa0, pz, pzl, rs, key, all_loaded)
+                        static, Rl, phiZa0, near, G0, H0, btZa0, pz, pzl, self._rs_of(e, coef),
+                        key, all_loaded)
         if len(tab.positions) > 8:
             tab.positions.clear()
-        tab.positions[(key, loaded.tobytes())] = pos
+        tab.positions[(key, lkey)] = pos
         return pos
 
     def _hermite(self, xp: float):
@@ -897,6 +902,10 @@ class ModalCatenaryDynamics(CatenaryDynamics):
                 tab.slack_sets.clear()
             tab.slack_sets[key] = hit
         return hit
+
+
+_NEAR_1 = np.ones((1, 1), bool)  # one load: near itself
+_NEAR_1.setflags(write=False)
 
 
 def _vec(a) -> np.ndarray:

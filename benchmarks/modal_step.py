@@ -1,0 +1,110 @@
+"""One step of the modal catenary core (issue 12): the fast step against the step it replaced, in
+one process.
+
+For each line (the EN 50318:2002 design with 5 spans: one window's size of the moving modal
+window, m ~ 1,050 coordinates, 45 droppers; with 10 spans: today's EN 50318 line, m ~ 2,100,
+90 droppers; optionally 20 and 40), the modal core alone is stepped against prescribed moving
+forces, one pantograph (120 N +- 30 N at 5 Hz, 300 km/h: keeps about one dropper slack, as a
+pantograph does) or two 40 m apart: predict + commit (with the active-set retries) +
+support_uplift per 1 ms step, the calls a driver makes. Both cores are built from one form-found
+line and run alternately, several times; printed: the CPU time per step (time.process_time of
+this process: robust to other jobs on the machine, not to their use of the caches) of the fast
+step and of the reference (modal_reference.py), as the median over the runs and as the fastest
+chunk of 50 steps (what the step costs when nothing else disturbs the caches), and their ratio.
+Pin BLAS to one thread:
+
+    OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 python benchmarks/modal_step.py [--spans 5 10]
+        [--steps 1500] [--repeat 3]
+"""
+
+import argparse
+import math
+import os
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+from catenary_fmu.catenary import MeshOptions
+from catenary_fmu.core import MODAL_CUTOFF_HZ
+from catenary_fmu.dynamics import DynamicsOptions
+from catenary_fmu.line import load_line
+from catenary_fmu.modal import ModalCatenaryDynamics
+from catenary_fmu.modal_reference import ReferenceModalCatenaryDynamics
+from catenary_fmu.statics import form_find
+
+HERE = Path(__file__).resolve().parent
+CHUNK = 50
+
+
+def line_for(spans: int) -> str:
+    return "en50318-2002" if spans == 10 else str(HERE / "lines" / f"en50318-2002-{spans}-spans.toml")
+
+
+def run(cat, offsets, n_steps: int, speed_m_s: float = 300 / 3.6, dt: float = 1e-3):
+    """(CPU us per step over the run, over its fastest chunk of CHUNK steps, mean number of
+    slack droppers)."""
+    x = 100.0 + np.asarray(offsets, float)
+    f = np.full(x.size, 120.0)
+    cat.initialize(x, f)
+    chunks, slack = [], 0
+    t_run = t_chunk = time.process_time()
+    for i in range(n_steps):
+        x1 = x + speed_m_s * dt
+        f1 = np.full(x.size, 120.0 + 30.0 * math.sin(2 * math.pi * 5.0 * (i + 1) * dt))
+        for k in range(8):
+            if cat.commit(cat.predict(dt, x1, f, x), f1, force=k == 7):
+                break
+        cat.support_uplift()
+        slack += int(cat.slack.sum())
+        x, f = x1, f1
+        if (i + 1) % CHUNK == 0:
+            t = time.process_time()
+            chunks.append(t - t_chunk)
+            t_chunk = t
+    total = time.process_time() - t_run
+    return total / n_steps * 1e6, min(chunks) / CHUNK * 1e6, slack / n_steps
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--spans", type=int, nargs="+", default=[5, 10])
+    ap.add_argument("--steps", type=int, default=1500, help="steps per run (default 1500)")
+    ap.add_argument("--repeat", type=int, default=3, help="runs of each core (default 3)")
+    args = ap.parse_args()
+    if args.steps < CHUNK or args.repeat < 1:
+        ap.error(f"--steps: expected at least {CHUNK}; --repeat: at least 1")
+    print(f"modal core alone, 1 ms steps, 300 km/h, cut-off {MODAL_CUTOFF_HZ:g} Hz; BLAS threads "
+          f"{os.environ.get('OPENBLAS_NUM_THREADS', 'unpinned')}; CPU us per step "
+          f"(median of {args.repeat} runs of {args.steps} steps / fastest {CHUNK}-step chunk)")
+    rows = []
+    for spans in args.spans:
+        statics = form_find(load_line(line_for(spans)), MeshOptions(element_length_m=1.0, dim=2))
+        fast = ModalCatenaryDynamics.from_statics(statics, DynamicsOptions(),
+                                                  cutoff_hz=MODAL_CUTOFF_HZ)
+        ref = ReferenceModalCatenaryDynamics.from_statics(statics, DynamicsOptions(),
+                                                          cutoff_hz=MODAL_CUTOFF_HZ)
+        for label, offsets in (("1 load", (0.0,)), ("2 loads", (0.0, 40.0))):
+            got = {"fast": [], "ref": []}
+            for _ in range(args.repeat):  # alternately: both see the same machine load
+                for name, cat in (("fast", fast), ("ref", ref)):
+                    got[name].append(run(cat, offsets, args.steps))
+            med = {k: statistics.median(r[0] for r in v) for k, v in got.items()}
+            low = {k: min(r[1] for r in v) for k, v in got.items()}
+            slack = got["fast"][0][2]
+            print(f"{spans:3d} spans, m = {fast.n_modes}, D = {fast.k_d.size}, {label} "
+                  f"(mean slack droppers {slack:.2f}): fast {med['fast']:6.1f} / "
+                  f"{low['fast']:5.1f} us, reference {med['ref']:6.1f} / {low['ref']:5.1f} us, "
+                  f"ratio {med['ref'] / med['fast']:4.1f} / {low['ref'] / low['fast']:4.1f}",
+                  flush=True)
+            rows.append((spans, fast.n_modes, fast.k_d.size, label, med, low))
+    print("\nspans      m    D  loads    | fast us (median / best)  reference us  | ratio")
+    for spans, m, D, label, med, low in rows:
+        print(f"{spans:5d}  {m:5d}  {D:3d}  {label:8s} | {med['fast']:8.1f} / {low['fast']:6.1f}"
+              f"      {med['ref']:6.1f} / {low['ref']:6.1f} | {med['ref'] / med['fast']:4.1f} / "
+              f"{low['ref'] / low['fast']:4.1f}")
+
+
+if __name__ == "__main__":
+    main()
