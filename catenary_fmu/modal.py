@@ -55,6 +55,7 @@ import scipy.linalg
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
+from . import modal_kernels
 from .dynamics import (BandedCholesky, CatenaryDynamics, CatenaryState, DynamicsError,
                        DynamicsOptions, DynamicSetup, Prediction)
 
@@ -553,10 +554,12 @@ class ModalCatenaryDynamics(CatenaryDynamics):
 
     def support_uplift(self) -> np.ndarray:
         st = self._require()
-        out = self._sup_Phi @ st.u
-        if st.load_x.size and any(st.load_f.tolist()):
-            out = out + self._uplift_residual(st.load_x) @ st.load_f
-        return out
+        if not (st.load_x.size and any(st.load_f.tolist())):
+            return self._sup_Phi @ st.u
+        if self.use_kernels:
+            return modal_kernels.uplift(self._sup_Phi, st.u, self._uplift_residual(st.load_x),
+                                        st.load_f)
+        return self._sup_Phi @ st.u + self._uplift_residual(st.load_x) @ st.load_f
 
     def _uplift_residual(self, x) -> np.ndarray:
         """(S, P): the steady arms' residual uplift per unit load at x (the last positions'
@@ -590,15 +593,16 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         return hit
 
     # --- stepping ------------------------------------------------------------------------------
-    # One step is a handful of numpy calls on preallocated arrays (docs/fast_catenary.md, "Cost"):
-    # the state is one (4, m) array [u; v; a; scratch], so that the free end state and the
-    # committed end state are one small matrix product each ([u_free; v_free; a_free] =
-    # A4 @ [u; v; a; a_free]); everything that depends on a load's position only is one
-    # vector-matrix product with a table per contact-wire element and step length (mode shapes,
-    # their S^-1 weighted copies, residual flexibilities, unit-load responses of the droppers);
-    # the slack droppers' Woodbury correction is worked out among the slack droppers (s x s) and
-    # applied to the state once, at the commit. The algorithm is the one before
-    # (modal_reference.py; tests/test_modal_step.py: the same numbers to round-off).
+    # One step is a few numpy calls on preallocated arrays, or three compiled kernels where numba
+    # is installed (modal_kernels.py; docs/fast_catenary.md, "Cost"): the state is one (4, m)
+    # array [u; v; a; scratch], so that the free end state and the committed end state are one
+    # small matrix product each ([u_free; v_free; a_free] = A4 @ [u; v; a; a_free]); what
+    # depends on a load's position is its element's mode-shape rows (a view) and one product
+    # with a small per-element table made once per step length (static height, residual
+    # flexibility, unit-load responses of the droppers); the slack droppers' Woodbury
+    # correction is worked out among the slack droppers (s x s) and applied to the state once,
+    # at the commit. The algorithm is the one before (modal_reference.py;
+    # tests/test_modal_step.py: the same numbers to round-off).
 
     def _reset_step_caches(self) -> None:
         self._tables: dict[float, _StepTables] = {}  # per step length (_step_tables)
@@ -607,6 +611,11 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         self._rs_el: dict[int, np.ndarray] = {}
         self._no_slack = np.zeros(self.k_d.size, bool).tobytes()
         self._fbase = self._buf = self._rs_last = self._t1 = None
+        # the compiled kernels where numba is installed (modal_kernels.py), else numpy calls
+        self.use_kernels = modal_kernels.AVAILABLE
+        self._no_idx = np.zeros(0, np.int64)
+        self._no_cm = np.zeros((0, 1))
+        self._el_row0 = None  # _step_tables
 
     def predict(self, dt: float, x1, f0, x0=None, loaded=None) -> Prediction:
         """As `CatenaryDynamics.predict`."""
@@ -627,17 +636,25 @@ class ModalCatenaryDynamics(CatenaryDynamics):
                 loaded = self._all_loaded[P] = np.ones(P, bool)
         else:
             loaded = np.asarray(loaded, bool)
-        Xf, bt_free, pos = self._free_step(st, tab, x0, x1, f0, loaded)
-        wv = pos.phi @ Xf[:2].T  # (P, 2): the free end state's heights and velocities
+        Xf, bt_free, pos, wv = self._free_step(st, tab, x0, x1, f0, loaded)
         if st.slack.tobytes() == self._no_slack:
             return Prediction(dt=dt, x1=x1, w_free=pos.static + wv[:, 0], v_free=wv[:, 1],
                               G=pos.G0, H=pos.H0,
                               _parts=(st, Xf, pos, None, tab, x1, bt_free, pos.btZa0))
         # slack droppers (Woodbury, in the space of the s slack droppers): their removed forces
-        # and stiffness give the correction Zs @ (zc0 + corr1 @ f1) of the end acceleration;
-        # zc0 is affine in [u; v; a; a0] (one product with the set's Q), corr1 in the loads
+        # and stiffness give the correction Z_s (zc0 + corr1 f1) of the end acceleration;
+        # zc0 is affine in [u; v; a; a0], corr1 in the unit end loads
         sl = self._slack_set(tab, st.slack)
         X4 = self._stacked4(st)
+        if self.use_kernels:
+            w_free, v_free, G, H, bt_free, btZa, Cm = modal_kernels.slack_step(
+                sl.h0, sl.K1, sl.W, self.BmT, sl.idx, tab.cu, X4, Xf, sl.W1, pos.pz, pos.pzl,
+                sl.bBtZs, bt_free, pos.btZa0, pos.phiZa0, pos.near, pos.Rl, pos.static, wv,
+                tab.bdt2, tab.gdt)
+            return Prediction(dt=dt, x1=x1, w_free=w_free, v_free=v_free, G=G, H=H,
+                              _parts=(st, Xf, pos, (sl, Cm), tab, x1, bt_free, btZa))
+        if sl.Q is None:
+            self._slack_set_numpy(tab, sl)
         X4[3] = Xf[2]
         zc0 = sl.h0 + sl.Q @ X4.ravel()
         Cm = np.empty((zc0.size, 1 + P))
@@ -650,7 +667,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         return Prediction(dt=dt, x1=x1, w_free=pos.static + wv[:, 0] + tab.bdt2 * PC[:, 0],
                           v_free=wv[:, 1] + tab.gdt * PC[:, 0], G=tab.bdt2 * phiZa + pos.Rl,
                           H=tab.gdt * phiZa,
-                          _parts=(st, Xf, pos, (sl.Zs, Cm), tab, x1, bt_free + BC[:, 0],
+                          _parts=(st, Xf, pos, (sl, Cm), tab, x1, bt_free + BC[:, 0],
                                   pos.btZa0 + BC[:, 1:]))
 
     def commit(self, pred: Prediction, f1, force: bool = False) -> bool:
@@ -659,25 +676,37 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         if st is not self._state:
             raise DynamicsError("commit() of a prediction made from another state")
         f1 = _vec(f1)
-        slack = self._slack_test(bt_free, btZa, f1)
-        if not force and slack.tobytes() != st.slack.tobytes():
+        if self.use_kernels:
+            slack, changed = modal_kernels.slack_test(self.N0, self.k_d, bt_free, btZa, f1,
+                                                      st.slack)
+        else:
+            slack = self._slack_test(bt_free, btZa, f1)
+            changed = slack.tobytes() != st.slack.tobytes()
+        if not force and changed:
             self._state = CatenaryState(time=st.time, u=st.u, v=st.v, a=st.a, slack=slack,
                                         load_x=st.load_x, load_f=st.load_f)
             return False
         X4 = self._stacked4(st)
-        a1 = X4[3]  # the state's scratch row: [u; v; a; a1] -> A4 -> the end state
-        t1 = f1 @ pos.phis1
-        np.add(Xf[2], t1, out=a1)
-        if fix is not None:
-            Zs, Cm = fix
-            a1 += Zs @ (Cm[:, 0] + Cm[:, 1:] @ f1)
         X1 = np.empty_like(X4)
-        np.matmul(tab.A4, X4, out=X1[:3])
+        f1e = f1 if pos.all_loaded else f1 * pos.loaded  # the loads that carry an end force
+        if self.use_kernels:
+            sl, Cm = fix if fix is not None else (None, self._no_cm)
+            modal_kernels.commit_step(X4, Xf, pos.phi, tab.op.s_inv_1af, f1e, tab.op.Z,
+                                      self._no_idx if sl is None else sl.idx, Cm, tab.A4, X1)
+            t1 = None
+        else:
+            a1 = X4[3]  # the state's scratch row: [u; v; a; a1] -> A4 -> the end state
+            t1 = f1e @ pos.phis  # (1 - a_f) S^-1 phi^T f1
+            np.add(Xf[2], t1, out=a1)
+            if fix is not None:
+                sl, Cm = fix
+                a1 += sl.Zs @ (Cm[:, 0] + Cm[:, 1:] @ f1)
+            np.matmul(tab.A4, X4, out=X1[:3])
         u1, v1, a1 = X1[0], X1[1], X1[2]
         self._state = CatenaryState(time=st.time + pred.dt, u=u1, v=v1, a=a1, slack=slack,
                                     load_x=x1, load_f=f1)
         self._buf = (u1, v1, a1, X1)
-        self._t1 = (pos, f1.tobytes(), t1)  # the next step's start loads (same_af)
+        self._t1 = None if t1 is None else (pos, f1.tobytes(), t1)  # next step's start loads
         self._rs_last = (pos.key, pos.rs)
         self._last = (x1, f1)
         return True
@@ -685,8 +714,14 @@ class ModalCatenaryDynamics(CatenaryDynamics):
     def refine(self, pred: Prediction, f1) -> bool:
         """As `CatenaryDynamics.refine`."""
         st = pred._parts[0]
-        slack = self._slack_test(pred._parts[6], pred._parts[7], _vec(f1))
-        if slack.tobytes() == st.slack.tobytes():
+        f1 = _vec(f1)
+        if self.use_kernels:
+            slack, changed = modal_kernels.slack_test(self.N0, self.k_d, pred._parts[6],
+                                                      pred._parts[7], f1, st.slack)
+        else:
+            slack = self._slack_test(pred._parts[6], pred._parts[7], f1)
+            changed = slack.tobytes() != st.slack.tobytes()
+        if not changed:
             return True
         self._state = CatenaryState(time=st.time, u=st.u, v=st.v, a=st.a, slack=slack,
                                     load_x=st.load_x, load_f=st.load_f)
@@ -705,9 +740,11 @@ class ModalCatenaryDynamics(CatenaryDynamics):
 
     def _end_state(self, pred: Prediction, f1: np.ndarray):
         st, Xf, pos, fix, tab = pred._parts[:5]
-        a1 = Xf[2] + f1 @ pos.phis1
+        f1e = f1 if pos.all_loaded else f1 * pos.loaded
+        a1 = Xf[2] + (f1e @ pos.phi) * tab.op.s_inv_1af
         if fix is not None:
-            a1 = a1 + fix[0] @ (fix[1][:, 0] + fix[1][:, 1:] @ f1)
+            sl, Cm = fix
+            a1 = a1 + tab.op.Z[:, sl.idx] @ (Cm[:, 0] + Cm[:, 1:] @ f1)
         X1 = tab.A4 @ np.vstack([st.u, st.v, st.a, a1])
         return X1[0], X1[1], X1[2], self._slack_after(pred, f1)
 
@@ -725,7 +762,8 @@ class ModalCatenaryDynamics(CatenaryDynamics):
     def _free_step(self, st, tab, x0, x1, f0, loaded):
         """The slack-independent part of a step (cached for the active-set iterations): the
         all-taut free end state Xf = [u_free; v_free; a0] (no end load), the droppers'
-        elongations there, and the end positions' tables."""
+        elongations there, the end positions' tables and the loads' heights and velocities
+        there (P, 2)."""
         key = (tab.dt, x0.tobytes(), x1.tobytes(), f0.tobytes(), loaded.tobytes())
         cached = self._fbase
         if cached is not None and cached[1] == key:
@@ -735,98 +773,100 @@ class ModalCatenaryDynamics(CatenaryDynamics):
                     and np.array_equal(c.a, st.a)):
                 return cached[2]
         X4 = self._stacked4(st)
-        a0 = X4[3]
-        np.einsum("km,km->m", tab.op.PX, X4[:3], out=a0)
-        if self.af != 0.0 and any(f0.tolist()):
-            pos0 = self._position(tab, x0, loaded)
-            t1 = self._t1  # the last commit's (1 - a_f) S^-1 phi^T f1: the same when a_f = 1/2
-            if tab.same_af and t1 is not None and t1[0] is pos0 and pos0.all_loaded and (
-                    t1[1] == f0.tobytes()):
-                a0 += t1[2]
-            else:
-                a0 += f0 @ pos0.phis_af
-        Xf = tab.A4 @ X4
-        out = (Xf, self.BmT @ Xf[0], self._position(tab, x1, loaded))
+        start = self.af != 0.0 and any(f0.tolist())
+        pos = self._position(tab, x1, loaded)
+        if self.use_kernels:
+            phi0 = self._position(tab, x0, loaded).phi if start else pos.phi
+            Xf = np.empty((3, self.n_dofs))
+            wv = np.empty((x1.size, 2))
+            bt = modal_kernels.free_step(X4, tab.op.PX, tab.A4, f0, phi0, tab.op.s_inv_af,
+                                         x0.size if start else 0, self.BmT, pos.phi, Xf, wv)
+        else:
+            a0 = X4[3]
+            np.einsum("km,km->m", tab.op.PX, X4[:3], out=a0)
+            if start:
+                pos0 = self._position(tab, x0, loaded)
+                t1 = self._t1  # the last commit's (1 - a_f) S^-1 phi^T f1: the same if a_f = 1/2
+                if tab.same_af and t1 is not None and t1[0] is pos0 and pos0.all_loaded and (
+                        t1[1] == f0.tobytes()):
+                    a0 += t1[2]
+                elif tab.same_af:
+                    a0 += f0 @ pos0.phis
+                else:
+                    a0 += f0 @ (pos0.phi * tab.op.s_inv_af)
+            Xf = tab.A4 @ X4
+            bt = self.BmT @ Xf[0]
+            wv = pos.phi @ Xf[:2].T
+        out = (Xf, bt, pos, wv)
         self._fbase = (st, key, out)
         return out
 
     def _step_tables(self, dt: float) -> "_StepTables":
         op = self.operator(dt)
+        if self._el_row0 is None:
+            # each contact-wire element's mode-shape rows: a view of _P_cw where its four DOFs
+            # are consecutive there (all but the line's ends), else a copy (_element_rows)
+            first = self._el_cols[:, 0]
+            self._el_row0 = np.where(
+                np.all(self._el_cols == first[:, None] + np.arange(4), axis=1), first,
+                -1).tolist()
         tab = self._tables_by_op.get(id(op))
         if tab is None or tab.op is not op:
             af, b, g = self.af, self.nb, self.gamma
-            m, D = self.n_dofs, self.k_d.size
-            same_af = af == 1.0 - af
-            off = {}
-            at = 2 * m
-            for name, width in (("q", 1), ("R", 4), ("T", 4), ("bt", D), ("pz", D),
-                                ("af", 0 if same_af else m)):
-                off[name] = at
-                at += width
+            # per element (E, 4, K): static heights q, R_e^T, T = E (1 - a_f) S^-1 E^T, the
+            # droppers' elongations per unit end load with their residual part, phi S^-1 b_d
+            cols = self._el_cols
+            P_el = self._P_cw[cols]  # (E, 4, m)
+            small = np.concatenate([
+                self.setup.q[self._cw_full][:, :, None],
+                np.transpose(self._R_el, (0, 2, 1)),
+                np.einsum("eam,ebm->eab", P_el * op.s_inv_1af, P_el),
+                op.bt_unit[cols] + self._Rb[cols],
+                (self._P_cw @ op.Z)[cols]], axis=2)
             tab = _StepTables(
                 op=op, dt=op.dt,
                 A4=np.array([[1.0, dt, dt * dt * (0.5 - b), b * dt * dt],
                              [0.0, 1.0, dt * (1 - g), g * dt], [0.0, 0.0, 0.0, 1.0]]),
                 cu=np.array([1.0, (1 - af) * dt, (1 - af) * dt * dt * (0.5 - b)]),
-                bdt2=op.bdt2, gdt=op.gdt, one_af=1.0 - af, same_af=same_af,
+                bdt2=op.bdt2, gdt=op.gdt, one_af=1.0 - af, same_af=af == 1.0 - af,
                 reach=STEP_REACH * op.reach_per_c * self._wave_speed + 1.0,
-                phiZ=self._P_cw @ op.Z, width=at, off=off, elements={}, positions={},
-                slack_sets={})
+                small=np.ascontiguousarray(small), positions={}, slack_sets={})
             self._tables_by_op[id(op)] = tab
         self._tables[dt] = tab
         return tab
 
-    def _element_table(self, tab, k: int) -> np.ndarray:
-        """Per contact-wire element and step length, the (4, L) table whose product with a
-        load's Hermite coefficients gives everything a step needs at the load: mode shapes,
-        (1 - a_f) S^-1 times them, static height (q), residual flexibility R_e c (R), the unit
-        end load's phi (1 - a_f) S^-1 phi^T (T), the droppers' elongations per unit end load
-        with their residual part (bt), phi S^-1 b_d (pz) and, when a_f != 1 - a_f, a_f S^-1
-        times the mode shapes (af)."""
-        T = tab.elements.get(k)
-        if T is not None:
-            return T
-        op, o, m, D = tab.op, tab.off, self.n_dofs, self.k_d.size
-        cols = self._el_cols[k]
-        E = self._Phi[self._cw_rows[k]]
-        T = np.empty((4, tab.width))
-        T[:, :m] = E
-        np.multiply(E, op.s_inv_1af, out=T[:, m:2 * m])
-        T[:, o["q"]] = self.setup.q[self._cw_full[k]]
-        T[:, o["R"]:o["R"] + 4] = self._R_el[k].T
-        T[:, o["T"]:o["T"] + 4] = E @ T[:, m:2 * m].T
-        T[:, o["bt"]:o["bt"] + D] = op.bt_unit[cols] + self._Rb[cols]
-        T[:, o["pz"]:o["pz"] + D] = tab.phiZ[cols]
-        if not tab.same_af:
-            T[:, o["af"]:o["af"] + m] = E * op.s_inv_af
-        if len(tab.elements) > 32:
-            tab.elements.clear()
-        tab.elements[k] = T
-        return T
+    def _element_rows(self, k: int) -> np.ndarray:
+        """(4, m): the mode shapes at contact-wire element k's DOFs."""
+        j = self._el_row0[k]
+        if j >= 0:
+            return self._P_cw[j:j + 4]
+        return self._P_cw[self._el_cols[k]]
 
     def _position(self, tab, x, loaded) -> "_Position":
-        """Everything a step needs at load positions x (one product per load with its element's
-        table), cached for the last few positions."""
+        """Everything a step needs at load positions x, cached for the last few positions."""
         key, lkey = x.tobytes(), loaded.tobytes()
-        hit = tab.positions.get((key, lkey))
+        hit = tab.positions.get((key, lkey, self.use_kernels))
         if hit is not None:
             return hit
-        P, m, o, D = x.size, self.n_dofs, tab.off, self.k_d.size
+        P, D = x.size, self.k_d.size
         all_loaded = lkey == b"\x01" * P
         if P == 1:
             k, c = self._hermite(float(x[0]))
             e, coef = [k], np.array([c])
+            phi = coef @ self._element_rows(k)
+            sm = coef @ tab.small[k]
         else:
             e, coef = self._locate_uncached(x)
             e = e.tolist()
-        rows = np.empty((P, tab.width))
-        for p, k in enumerate(e):
-            np.dot(coef[p], self._element_table(tab, k), out=rows[p])
-        phi = rows[:, :m]
-        phis = rows[:, m:2 * m]
+            phi = np.empty((P, self.n_dofs))
+            sm = np.empty((P, tab.small.shape[2]))
+            for p, k in enumerate(e):
+                np.dot(coef[p], self._element_rows(k), out=phi[p])
+                np.dot(coef[p], tab.small[k], out=sm[p])
+        phis = None if self.use_kernels else phi * tab.op.s_inv_1af
         if P == 1:
-            # R = c R_e c and phi (1 - a_f) S^-1 phi^T from the row's R and T blocks
-            q, r0, r1, r2, r3, t0, t1, t2, t3 = rows[0, o["q"]:o["q"] + 9].tolist()
+            # R = c R_e c and phi (1 - a_f) S^-1 phi^T from the R and T blocks
+            q, r0, r1, r2, r3, t0, t1, t2, t3 = sm[0, :9].tolist()
             c0, c1, c2, c3 = c
             R = (c0 * r0 + c1 * r1 + c2 * r2 + c3 * r3) if all_loaded else 0.0
             t = (c0 * t0 + c1 * t1 + c2 * t2 + c3 * t3) if all_loaded else 0.0
@@ -834,33 +874,32 @@ class ModalCatenaryDynamics(CatenaryDynamics):
             near = _NEAR_1
             static = np.array([q])
         else:
-            # rows[q, R or T block] @ c_p: R[p, q] = c_p R_e c_q and phi_p (1 - a_f) S^-1
-            # phi_q for loads in one element (the residual flexibility is local: see _at)
-            RT = rows[:, o["R"]:o["R"] + 8].reshape(P, 2, 4) @ coef.T  # (q, 2, p)
+            # sm[q, R or T block] @ c_p: R[p, q] = c_p R_e c_q and phi_p (1 - a_f) S^-1 phi_q
+            # for loads in one element (the residual flexibility is local: see _at)
+            RT = sm[:, 1:9].reshape(P, 2, 4) @ coef.T  # (q, 2, p)
             ea = np.asarray(e)
             same = ea[:, None] == ea[None, :]
             near = np.abs(x[:, None] - x[None, :]) <= tab.reach
             R = RT[:, 0, :].T * same
             phiZa0 = RT[:, 1, :].T * same
             for p, q in zip(*np.nonzero(near & ~same)):  # near loads in different elements
-                phiZa0[p, q] = phi[p] @ phis[q]
+                phiZa0[p, q] = phi[p] @ (phi[q] * tab.op.s_inv_1af)
             phiZa0 = phiZa0 * (near & loaded[None, :])
             Rl = R * loaded
             G0 = tab.bdt2 * phiZa0 + Rl
             H0 = tab.gdt * phiZa0
-            static = rows[:, o["q"]].copy()
-        bt = rows[:, o["bt"]:o["bt"] + D].T
-        pz = rows[:, o["pz"]:o["pz"] + D]
+            static = sm[:, 0].copy()
+        bt = sm[:, 9:9 + D].T
+        pz = sm[:, 9 + D:9 + 2 * D]
         if all_loaded:
-            phis1, btZa0, pzl = phis, bt, pz
+            btZa0, pzl = bt, pz
         else:
-            phis1, btZa0, pzl = phis * loaded[:, None], bt * loaded, pz * loaded[:, None]
-        pos = _Position(phi, phis1, phis if tab.same_af else rows[:, o["af"]:o["af"] + m],
-                        static, Rl, phiZa0, near, G0, H0, btZa0, pz, pzl, self._rs_of(e, coef),
-                        key, all_loaded)
+            btZa0, pzl = bt * loaded, pz * loaded[:, None]
+        pos = _Position(phi, phis, static, Rl, phiZa0, near, G0, H0, btZa0, pz, pzl,
+                        self._rs_of(e, coef), key, all_loaded, loaded.copy())
         if len(tab.positions) > 8:
             tab.positions.clear()
-        tab.positions[(key, lkey)] = pos
+        tab.positions[(key, lkey, self.use_kernels)] = pos
         return pos
 
     def _hermite(self, xp: float):
@@ -877,7 +916,9 @@ class ModalCatenaryDynamics(CatenaryDynamics):
 
     def _slack_set(self, tab, slack) -> "_SlackSet":
         """The Woodbury operators of a set of slack droppers, cached per step length: a set
-        usually lasts many steps."""
+        usually lasts many steps. zc0 = c0 + W (b_s^T a0 + b_s^T Z_s c0) with the removed
+        forces c0 = N0_s + k_s b_s^T u_c, u_c = cu . [u; v; a]: zc0 = h0 + K1 b_s^T u_c +
+        W b_s^T a0."""
         key = slack.tobytes()
         hit = tab.slack_sets.get(key)
         if hit is None:
@@ -885,23 +926,27 @@ class ModalCatenaryDynamics(CatenaryDynamics):
             idx = np.nonzero(slack)[0]
             BtZss = op.BtZ[np.ix_(idx, idx)]
             W = np.linalg.inv(np.diag(1.0 / op.d_slack[idx]) - BtZss)
-            BmTs = self.BmT[idx]
-            # zc0 = c0 + W (b_s^T a0 + b_s^T Z_s c0), c0 = N0_s + k_s b_s^T u_c: affine in
-            # [u; v; a; a0] (u_c = cu . [u; v; a])
             IWB = np.eye(idx.size) + W @ BtZss
-            K1B = (IWB * self.k_d[idx]) @ BmTs
-            m = self.n_dofs
-            Q = np.empty((idx.size, 4 * m))
-            for j in range(3):
-                Q[:, j * m:(j + 1) * m] = K1B * tab.cu[j]
-            Q[:, 3 * m:] = W @ BmTs
-            hit = _SlackSet(idx=idx, Zs=np.ascontiguousarray(op.Z[:, idx]), h0=IWB @ self.N0[idx],
-                            Q=Q, W1=tab.one_af * W,
-                            bBtZs=np.ascontiguousarray(tab.bdt2 * op.BtZ[:, idx]))
+            hit = _SlackSet(idx=idx, W=W, K1=IWB * self.k_d[idx], h0=IWB @ self.N0[idx],
+                            W1=tab.one_af * W,
+                            bBtZs=np.ascontiguousarray(tab.bdt2 * op.BtZ[:, idx]), Q=None,
+                            Zs=None)
             if len(tab.slack_sets) > 64:
                 tab.slack_sets.clear()
             tab.slack_sets[key] = hit
         return hit
+
+    def _slack_set_numpy(self, tab, sl) -> None:
+        """The numpy step's operators of a slack set: zc0 = h0 + Q [u; v; a; a0], Q (s, 4 m),
+        and Z_s."""
+        m = self.n_dofs
+        BmTs = self.BmT[sl.idx]
+        K1B = sl.K1 @ BmTs
+        Q = np.empty((sl.idx.size, 4 * m))
+        for j in range(3):
+            Q[:, j * m:(j + 1) * m] = K1B * tab.cu[j]
+        Q[:, 3 * m:] = sl.W @ BmTs
+        sl.Q, sl.Zs = Q, np.ascontiguousarray(tab.op.Z[:, sl.idx])
 
 
 _NEAR_1 = np.ones((1, 1), bool)  # one load: near itself
@@ -918,9 +963,9 @@ def _vec(a) -> np.ndarray:
 @dataclass
 class _StepTables:
     """Per step length, for the fast step: [u_free; v_free; a] = A4 @ [u; v; a; a_free]; the
-    droppers' u_c = cu . [u; v; a]; phi_j S^-1 Bm per contact-wire DOF (phiZ); the
-    per-element tables (`_element_table`, columns at `off`, `width` in all), positions and
-    slack sets met so far."""
+    droppers' u_c = cu . [u; v; a]; the per-element table `small` (E, 4, 9 + 2 D): static
+    heights, R_e^T, E (1 - a_f) S^-1 E^T, the droppers' elongations per unit end load and
+    phi S^-1 b_d at the element's DOFs; positions and slack sets met so far."""
 
     op: _ModalOperator
     dt: float
@@ -931,10 +976,7 @@ class _StepTables:
     one_af: float
     same_af: bool  # a_f = 1 - a_f: the start loads' a_f S^-1 is the end loads' (1 - a_f) S^-1
     reach: float  # loads farther apart than this do not couple within one step (see _unit)
-    phiZ: np.ndarray
-    width: int
-    off: dict
-    elements: dict
+    small: np.ndarray
     positions: dict
     slack_sets: dict
 
@@ -943,8 +985,7 @@ class _Position(NamedTuple):
     """At the loads' positions, for one step length (`_position`)."""
 
     phi: np.ndarray  # (P, m) mode shapes
-    phis1: np.ndarray  # (P, m) (1 - a_f) S^-1 phi, zero for loads that carry no end force
-    phis_af: np.ndarray  # (P, m) a_f S^-1 phi: the start loads
+    phis: np.ndarray | None  # (P, m) (1 - a_f) S^-1 phi (the numpy step's)
     static: np.ndarray  # (P,) static heights
     Rl: np.ndarray  # (P, P) residual flexibility among the loads, end-loaded columns
     phiZa0: np.ndarray  # (P, P) phi (1 - a_f) S^-1 phi^T, near and end-loaded pairs
@@ -957,6 +998,7 @@ class _Position(NamedTuple):
     rs: np.ndarray  # (S, P) the steady arms' residual uplift per unit load
     key: bytes  # the positions' bytes
     all_loaded: bool
+    loaded: np.ndarray
 
 
 @dataclass
@@ -964,8 +1006,10 @@ class _SlackSet:
     """The Woodbury operators of one set of slack droppers s, for one step length."""
 
     idx: np.ndarray
-    Zs: np.ndarray  # S^-1 b_s (m, s)
-    h0: np.ndarray  # (s,) and
-    Q: np.ndarray  # (s, 4 m): zc0 = h0 + Q [u; v; a; a0]
-    W1: np.ndarray  # (1 - a_f) (diag(1 / w_s) - b_s^T S^-1 b_s)^-1
+    W: np.ndarray  # (diag(1 / w_s) - b_s^T S^-1 b_s)^-1
+    K1: np.ndarray  # (I + W b_s^T S^-1 b_s) diag(k_s)
+    h0: np.ndarray  # (I + W b_s^T S^-1 b_s) N0_s
+    W1: np.ndarray  # (1 - a_f) W
     bBtZs: np.ndarray  # (D, s) beta dt^2 b^T S^-1 b_s
+    Q: np.ndarray | None  # the numpy step's (s, 4 m): zc0 = h0 + Q [u; v; a; a0]
+    Zs: np.ndarray | None  # the numpy step's S^-1 b_s (m, s)

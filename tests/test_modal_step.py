@@ -13,6 +13,7 @@ from catenary_fmu.catenary import MeshOptions
 from catenary_fmu.core import CatenaryStepper
 from catenary_fmu.dynamics import DynamicsOptions
 from catenary_fmu.line import load_line
+from catenary_fmu import modal_kernels
 from catenary_fmu.modal import ModalCatenaryDynamics
 from catenary_fmu.modal_reference import ReferenceModalCatenaryDynamics
 from catenary_fmu.statics import form_find
@@ -32,10 +33,18 @@ def statics(tmp_path_factory):
     mp.undo()
 
 
-def _pair(statics, rho_inf=1.0):
+KERNELS = [pytest.param(False, id="numpy"),
+           pytest.param(True, id="numba", marks=pytest.mark.skipif(
+               not modal_kernels.INSTALLED, reason="numba is not installed (the fast extra)"))]
+
+
+def _pair(statics, kernels, rho_inf=1.0):
+    """(fast, reference) from one form-found line; the fast step's numpy calls or its compiled
+    kernels."""
     options = DynamicsOptions(rho_inf=rho_inf)
-    return (ModalCatenaryDynamics.from_statics(statics, options),
-            ReferenceModalCatenaryDynamics.from_statics(statics, options))
+    fast = ModalCatenaryDynamics.from_statics(statics, options)
+    fast.use_kernels = kernels
+    return fast, ReferenceModalCatenaryDynamics.from_statics(statics, options)
 
 
 def _forces(i, n):
@@ -82,10 +91,11 @@ def _exercised(record):
     ((40.0, 40.4), 60.0, 1.0),  # two loads in one element
     ((40.0, 80.0), 83.3, 0.8),  # numerical damping: a_f != 1 - a_f
 ], ids=["two-apart", "one", "two-near", "one-element", "rho-0.8"])
-def test_step_gives_the_reference_numbers(statics, x0, speed, rho_inf):
+@pytest.mark.parametrize("kernels", KERNELS)
+def test_step_gives_the_reference_numbers(statics, x0, speed, rho_inf, kernels):
     """step() (predict / commit with the active-set retries) as the direct driver uses it, and
     each step's prediction (w_free, G, v_free, H: what the master's contact solve reads)."""
-    fast, ref = _pair(statics, rho_inf)
+    fast, ref = _pair(statics, kernels, rho_inf)
     dt, x = 1e-3, np.array(x0)
     f = _forces(0, x.size)
     for dyn in (fast, ref):
@@ -101,12 +111,13 @@ def test_step_gives_the_reference_numbers(statics, x0, speed, rho_inf):
     _exercised(record)
 
 
-def test_predictions_and_roll_back_give_the_reference_numbers(statics):
+@pytest.mark.parametrize("kernels", KERNELS)
+def test_predictions_and_roll_back_give_the_reference_numbers(statics, kernels):
     """The FMU's pattern (CatenaryStepper): predictions with a slot that carries no force (its
     `loaded` false), refined with the likely end forces, committed or stepped again; the
     predictions' w_free, G, v_free, H compared every step; a roll-back (get_state / set_state)
     in the middle, after which the prediction is made from an equal, not the same, state."""
-    fast, ref = _pair(statics)
+    fast, ref = _pair(statics, kernels)
     steppers = [CatenaryStepper(d, 2) for d in (fast, ref)]
     speed = np.array([83.3, 83.3])
     for s in steppers:
