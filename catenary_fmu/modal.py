@@ -816,11 +816,13 @@ class ModalCatenaryDynamics(CatenaryDynamics):
             # per element (E, 4, K): static heights q, R_e^T, T = E (1 - a_f) S^-1 E^T, the
             # droppers' elongations per unit end load with their residual part, phi S^-1 b_d
             cols = self._el_cols
-            P_el = self._P_cw[cols]  # (E, 4, m)
+            T = np.empty((cols.shape[0], 4, 4))
+            for e0 in range(0, cols.shape[0], 256):  # (256, 4, m) at a time: long lines
+                P_el = self._P_cw[cols[e0:e0 + 256]]
+                T[e0:e0 + 256] = np.einsum("eam,ebm->eab", P_el * op.s_inv_1af, P_el)
             small = np.concatenate([
                 self.setup.q[self._cw_full][:, :, None],
-                np.transpose(self._R_el, (0, 2, 1)),
-                np.einsum("eam,ebm->eab", P_el * op.s_inv_1af, P_el),
+                np.transpose(self._R_el, (0, 2, 1)), T,
                 op.bt_unit[cols] + self._Rb[cols],
                 (self._P_cw @ op.Z)[cols]], axis=2)
             tab = _StepTables(
