@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from catenary_fmu import modal_kernels
 from catenary_fmu.catenary import MeshOptions
 from catenary_fmu.core import MODAL_CUTOFF_HZ
 from catenary_fmu.dynamics import DynamicsOptions
@@ -81,30 +82,38 @@ def main():
     rows = []
     for spans in args.spans:
         statics = form_find(load_line(line_for(spans)), MeshOptions(element_length_m=1.0, dim=2))
-        fast = ModalCatenaryDynamics.from_statics(statics, DynamicsOptions(),
-                                                  cutoff_hz=MODAL_CUTOFF_HZ)
-        ref = ReferenceModalCatenaryDynamics.from_statics(statics, DynamicsOptions(),
-                                                          cutoff_hz=MODAL_CUTOFF_HZ)
+        cores = {"fast": ModalCatenaryDynamics.from_statics(statics, DynamicsOptions(),
+                                                            cutoff_hz=MODAL_CUTOFF_HZ)}
+        cores["fast"].use_kernels = False
+        if modal_kernels.INSTALLED:
+            cores["compiled"] = ModalCatenaryDynamics.from_statics(
+                statics, DynamicsOptions(), cutoff_hz=MODAL_CUTOFF_HZ)
+            cores["compiled"].use_kernels = True
+            run(cores["compiled"], (0.0,), CHUNK)  # compiles the kernels (or loads them)
+        cores["reference"] = ReferenceModalCatenaryDynamics.from_statics(
+            statics, DynamicsOptions(), cutoff_hz=MODAL_CUTOFF_HZ)
+        m, D = cores["fast"].n_modes, cores["fast"].k_d.size
         for label, offsets in (("1 load", (0.0,)), ("2 loads", (0.0, 40.0))):
-            got = {"fast": [], "ref": []}
-            for _ in range(args.repeat):  # alternately: both see the same machine load
-                for name, cat in (("fast", fast), ("ref", ref)):
+            got = {name: [] for name in cores}
+            for _ in range(args.repeat):  # alternately: all see the same machine load
+                for name, cat in cores.items():
                     got[name].append(run(cat, offsets, args.steps))
             med = {k: statistics.median(r[0] for r in v) for k, v in got.items()}
             low = {k: min(r[1] for r in v) for k, v in got.items()}
-            slack = got["fast"][0][2]
-            print(f"{spans:3d} spans, m = {fast.n_modes}, D = {fast.k_d.size}, {label} "
-                  f"(mean slack droppers {slack:.2f}): fast {med['fast']:6.1f} / "
-                  f"{low['fast']:5.1f} us, reference {med['ref']:6.1f} / {low['ref']:5.1f} us, "
-                  f"ratio {med['ref'] / med['fast']:4.1f} / {low['ref'] / low['fast']:4.1f}",
+            text = ", ".join(f"{k} {med[k]:.1f} / {low[k]:.1f} us" for k in cores)
+            print(f"{spans:3d} spans, m = {m}, D = {D}, {label} (mean slack droppers "
+                  f"{got['fast'][0][2]:.2f}): {text}; reference / fast "
+                  f"{med['reference'] / med['fast']:.1f} / {low['reference'] / low['fast']:.1f}",
                   flush=True)
-            rows.append((spans, fast.n_modes, fast.k_d.size, label, med, low))
-    print("\nspans      m    D  loads    | fast us (median / best)  reference us  | ratio")
+            rows.append((spans, m, D, label, med, low))
+    names = list(rows[0][4]) if rows else []
+    print("\nCPU us per step, median of the runs / fastest chunk")
+    print("spans      m    D  loads    | " + " | ".join(f"{k:>17s}" for k in names)
+          + " | reference / fast")
     for spans, m, D, label, med, low in rows:
-        print(f"{spans:5d}  {m:5d}  {D:3d}  {label:8s} | {med['fast']:8.1f} / {low['fast']:6.1f}"
-              f"      {med['ref']:6.1f} / {low['ref']:6.1f} | {med['ref'] / med['fast']:4.1f} / "
-              f"{low['ref'] / low['fast']:4.1f}")
-
+        print(f"{spans:5d}  {m:5d}  {D:3d}  {label:8s} | "
+              + " | ".join(f"{med[k]:8.1f} / {low[k]:6.1f}" for k in names)
+              + f" | {med['reference'] / med['fast']:5.1f} / {low['reference'] / low['fast']:4.1f}")
 
 if __name__ == "__main__":
     main()
