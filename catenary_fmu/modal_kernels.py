@@ -5,7 +5,7 @@ the same numbers to round-off (tests/test_modal_step.py runs both against the re
 
 Why opt-in (measured, docs/fast_catenary.md "Cost"): the kernels take the step from ~30 numpy
 calls to five kernel calls, but what is left (the Python of predict / commit, the positions'
-tables) keeps the gain at ~1.2x at one window's size (m = 1,050) and ~1.2-1.4x at 10 spans, while
+tables) keeps the gain at 1.2-1.4x (m = 1,050 and 2,100, one and two loads), while
 compiling them costs ~10 s on first use in each new location (numba caches next to this file;
 an FMU unpacked into a fresh folder compiles again), which is more than a whole EN 50318 run.
 
