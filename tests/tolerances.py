@@ -68,6 +68,13 @@ FAST_STD_REL = 1e-2
 FAST_FORCE_ABS_N = 1.0
 FAST_UPLIFT_ABS_MM = 1.0
 
+# The modal core's fast step against the step it replaced (modal_reference.py): the same
+# algorithm with its operations grouped and ordered differently, so the two differ by round-off
+# only (measured ~1e-14 m on heights of metres, ~1e-11 N on dropper forces of ~100 N); what
+# issue 12 asks of the rewrite: 1e-12 m on heights, 1e-9 N on forces.
+MODAL_STEP_HEIGHT_ABS_M = 1e-12
+MODAL_STEP_FORCE_ABS_N = 1e-9
+
 # The static start with the residual flexibility: the kept modes plus the static correction of
 # the loads reproduce K^-1 F at the load point; what is left is the residual block's round-off
 # and the droppers' slack state (none at the static start here); 1 um is far below both models'
@@ -79,6 +86,32 @@ MODAL_STATIC_ABS_M = 1e-6
 # carry relative errors of ~1e-9 (measured 1.6e-9); 1e-7 still tells any missed or doubled mode
 # apart (neighbouring eigenvalues differ by per cents).
 EIGENVALUE_REL = 1e-7
+
+# A sweep on dask workers that share no files with the client (issue 15) against the local
+# process pool: the same scenario data, line files and FMU bytes, so the same arithmetic; the
+# worker may run other builds of numpy/scipy (its own environment), whose round-off in the
+# solves stays far below this (measured: identical to the last bit with the same wheels).
+CLUSTER_POOL_REL = 1e-9
+CLUSTER_POOL_ABS = 1e-9  # statistics that are zero (contact loss %, uplift of no support)
+
+# SSP archives run in libcosim (issue 14, tests/test_ssp.py). libcosim's fixed-step master holds
+# the inputs over each step, as our jacobi algorithm does, from the same static start (the
+# archive carries it as initial values): the contact-force standard deviations agree within 1 %
+# (measured 1e-5 relative on EN 50318 at 300 km/h over span 2: the same arithmetic, another
+# master). Against `ocl-cosim run` (the predicted-implicit master), the issue's 3 %: met by the
+# held archive on EN 50318 over span 2 (2.5 %, the Jacobi coupling's cost) and by the archive
+# with the catenary's prediction wired (`--coupling predicted`: 0.3 %) in the shorter windows
+# where held inputs cost 3 to 5 % (our own jacobi master as much; docs/fmus.md).
+SSP_JACOBI_STD_REL = 0.01
+SSP_RUN_STD_REL = 0.03
+# libcosim's held inputs and our jacobi master are the same scheme on the same FMUs: over the
+# 0.3 s of the speed-event case the forces agree step by step to round-off amplified by the
+# stiff contact (50 N/mm); 1e-3 N is far below any physical difference. (Over longer runs a
+# dropper that slackens one step apart lets the difference grow to 0.2 N by 0.7 s: there only
+# the standard deviation is compared.)
+SSP_SAME_SCHEME_ABS_N = 1e-3
+# The same archive run twice (copied elsewhere): the same arithmetic, bit for bit in practice.
+SSP_REPEAT_ABS_N = 1e-9
 
 # The contact wire between two droppers as form-found (line.contact_wire_shape = "sagging"): a
 # tensioned beam sags less than the string's w d^2 / (8 T), by its bending boundary layers of
