@@ -1,49 +1,66 @@
-"""`ocl-cosim validate seed-presag`: the seed paper's pre-sag study (`studies/seed_study.py`),
-its findings printed."""
+"""`ocl-cosim validate seed-presag`: the seed paper's pre-sag study made robust
+(`studies/presag_study.py`): the measures file's grid (speeds 160-360 km/h every 10, pre-sag
+0-1.0 per mille every 0.1, three tension classes), each built-in pantograph, the modelling
+variants; each finding holds / differs / is undecided under the measures fixed before the grid
+was run. Resumable (the same command runs only what is missing), Ctrl-C keeps every stored run.
+`--quick`: a small grid (base class, 200 and 330 km/h, 0 / 0.2 / 0.5 per mille, one pantograph)."""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
-from ..studies.seed_study import study
-from .progress import say
+from ..studies.presag_study import StudyError, full_plan, quick_plan, run_study
+from ..studies.seed_measures import DIFFERS
+from .progress import error, say
+from .signals import StopRequest
 
 
 def main(args) -> int:
+    workers = getattr(args, "workers", None)
+    if workers is not None and workers < 1:
+        error(f"--workers: expected at least 1, got {workers}")
+        return 2
+    quick = getattr(args, "quick", False)
+    plan = quick_plan() if quick else full_plan()
     out = Path(args.out or "results/validate-seed-presag")
-    result = study(out, getattr(args, "workers", None), quick=getattr(args, "quick", False),
-                   say=say)
-    quick = result.get("quick")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        error(f"--out: cannot create {out}: {exc.strerror or exc}")
+        return 2
+    if not quick:
+        say(f"the full study is {plan.n_runs} runs (hours); it is resumable: the same command "
+            "runs only what is missing; --quick runs a small grid")
+    with StopRequest() as stop:
+        try:
+            result = run_study(plan, out, workers, say=say, stop=stop)
+        except StudyError as exc:
+            error(str(exc))
+            return 1
+    if result is None:
+        error(f"interrupted ({stop.signal}): every finished run is stored under {out / 'cases'}; "
+              "the same command resumes")
+        return 130
+    names = {f["id"]: f["seed"] for f in plan.measures["finding"]}
+    table = result["table"]
     if args.json:
-        report = {"passed": all(f["holds"] for f in result["findings"]),
-                  "findings": result["findings"]}
-        if quick:
-            report["quick"] = quick
-        print(json.dumps(report, indent=2))
+        print(json.dumps({"quick": quick, "grid": result["grid"], "table": table,
+                          "findings": [{"id": i, "finding": names[i], **row}
+                                       for i, row in table.items()]}, indent=2, default=float))
     else:
-        print("\nSeed pre-sag study (DSA380 stand-in for WBL 85; trends, not the paper's numbers)")
-        if quick:
-            print(f"  QUICK MODE: verdicts on a reduced grid ({_grid(quick)}), not the study's "
-                  "(ocl-cosim validate seed-presag; docs/seed-presag/why.md)")
-        for f in result["findings"]:
-            why = "" if f["holds"] else f"\n           why: {f['why']}"
-            other = (f"\n           NOT the full study's verdict: {f['differs_from_full_study']}"
-                     f" (why: {f['why']})" if "differs_from_full_study" in f else "")
-            print(f"  {'holds' if f['holds'] else 'DIFFERS':7}  {f['finding']}\n"
-                  f"           {f['measure']}{why}{other}")
-        print(f"\nfigures and tables in {out}")
-    differ = [f for f in result["findings"] if not f["holds"]]
-    if quick and quick["differ"]:
-        say(f"quick mode: {len(quick['differ'])} verdict(s) differ from the full study's, "
-            f"because of the reduced grid: {'; '.join(quick['differ'])}")
-    if differ:  # the exit code says so; so does the message
-        say(f"exit code 1: {len(differ)} of {len(result['findings'])} findings differ from the "
-            "seed paper (each with its reason in docs/seed-presag/why.md)"
-            + (" on the quick grid" if quick else "") + "; the study itself ran to the end")
-    return 0 if not differ else 1
-
-
-def _grid(quick: dict) -> str:
-    return (f"{'/'.join(quick['classes'])} class; {'/'.join(f'{v:g}' for v in quick['speeds_km_h'])}"
-            f" km/h; pre-sags {'/'.join(f'{p:g}' for p in quick['presags_per_mille'])} per mille")
+        print("\nSeed pre-sag study" + (" (QUICK: a small grid; verdicts on it only)" if quick
+                                        else "") + ": verdicts under the fixed measures "
+              "(orchestrator/studies/references/seed_measures.toml)")
+        for i, row in table.items():
+            by = ", ".join(f"{p} {v}" for p, v in row["by_pantograph"].items() if v)
+            changed = (f"; changed by {', '.join(row['changed_by'])}" if row.get("changed_by")
+                       else "")
+            print(f"  {row['overall']:>26}  {names[i]}" + (f"\n{'':28}({by}{changed})" if by
+                                                           else ""))
+        print(f"\ntables, figures, verdicts.md and verdicts.json in {out}")
+    differ = [i for i, row in table.items() if row["overall"] == DIFFERS]
+    if differ:
+        say(f"exit code 1: {len(differ)} of {len(table)} findings differ from the seed paper "
+            "for every pantograph (docs/seed-presag/why.md); the study itself ran to the end")
+    return 1 if differ else 0

@@ -1,7 +1,7 @@
 """`ocl-cosim validate [CASE] [--json] [--out DIR]`: scripted validation runs with a pass/fail table.
 
 Cases:
-- `seed-presag`: the seed paper's pre-sag study (studies/seed_study.py).
+- `seed-presag`: the seed paper's pre-sag study (studies/presag_study.py).
 - `en50318-2002`: the EN 50318:2002 reference model at 250 and 300 km/h (scenarios/
   en50318-2002-250.toml and -300.toml) against the verified acceptance ranges
   (studies/references/en50318_2002.toml); every statistic of both speeds must lie in its range.
@@ -35,7 +35,7 @@ def register(sub) -> None:
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="seed-presag: worker processes (default: the CPU count)")
     p.add_argument("--quick", action="store_true",
-                   help="seed-presag: a small grid (base class, 2 speeds, 3 pre-sags)")
+                   help="seed-presag: a small grid (base class, 200 and 330 km/h, 3 pre-sags, one pantograph)")
     p.add_argument("--json", action="store_true",
                    help='print {"passed": ..., "checks": [...]} as JSON')
     p.add_argument("--out", default=None, metavar="DIR",

@@ -1,7 +1,7 @@
 """`ocl-cosim validate [CASE] [--json] [--out DIR]`: scripted validation runs with a pass/fail table.
 
 Cases:
-- `seed-presag`: the seed paper's pre-sag study (orchestrator/studies/seed_study.py).
+- `seed-presag`: the seed paper's pre-sag study (orchestrator/studies/presag_study.py).
 - `en50318-2002`: the EN 50318:2002 reference model at 250 and 300 km/h (scenarios/
   en50318-2002-250.toml and -300.toml) against the verified acceptance ranges
   (references/en50318_2002.toml); every statistic of both speeds must lie in its range.
