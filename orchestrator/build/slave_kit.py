@@ -162,6 +162,12 @@ class Slave(Fmi2Slave):
         super().__init__(**kwargs)
         self._mode = INSTANTIATED
         self._params: dict = {}
+        # the array-backed Real variables by value reference, (array, index, refresh), and
+        # the plans of get_real / set_real by value-reference tuple (`_plan`)
+        self._inputs_by_vr: dict = {}
+        self._outputs_by_vr: dict = {}
+        self._get_plans: dict = {}
+        self._set_plans: dict = {}
 
     # -- declarations ---------------------------------------------------------------------------
     def _parameter(self, kind, name, description, **extra):
@@ -182,16 +188,18 @@ class Slave(Fmi2Slave):
         def set_(value):
             array[index] = value
 
-        self.register_variable(Real(name, causality=Fmi2Causality.input,
-                                    variability=Fmi2Variability.continuous, unit=unit,
-                                    description=description, getter=lambda: array[index],
-                                    setter=set_))
+        var = Real(name, causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
+                   unit=unit, description=description, getter=lambda: array[index], setter=set_)
+        self.register_variable(var)
+        self._inputs_by_vr[var.value_reference] = (array, index, None)
 
     def _output(self, name, array, index, description, kind=Real,
                 variability=Fmi2Variability.continuous, refresh=None, **extra):
         """An output: element `index` of `array`. Read in initialisation mode, it first brings
         the static start up to date (`_static_start`); `refresh`, if given, runs before every
-        read (for values made only when asked for)."""
+        read (for values made only when asked for). A refresh must be idempotent until the
+        next step or state change: `get_real` runs each refresh of a read once, before the
+        values are gathered."""
         def get():
             if self._mode == INITIALIZING:
                 self._static_start()
@@ -199,9 +207,11 @@ class Slave(Fmi2Slave):
                 refresh()
             return array[index]
 
-        self.register_variable(kind(name, causality=Fmi2Causality.output,
-                                    variability=variability, description=description,
-                                    getter=get, **extra))
+        var = kind(name, causality=Fmi2Causality.output, variability=variability,
+                   description=description, getter=get, **extra)
+        self.register_variable(var)
+        if kind is Real:
+            self._outputs_by_vr[var.value_reference] = (array, index, refresh)
 
     # -- failures -------------------------------------------------------------------------------
     def _fail(self, message: str):
@@ -239,14 +249,51 @@ class Slave(Fmi2Slave):
     # pythonfmu's own FMI calls, guarded like the ones above
     setup_experiment = fmi_entry(Fmi2Slave.setup_experiment)
     terminate = fmi_entry(Fmi2Slave.terminate)
-    get_real = fmi_entry(Fmi2Slave.get_real)
     get_integer = fmi_entry(Fmi2Slave.get_integer)
     get_boolean = fmi_entry(Fmi2Slave.get_boolean)
     get_string = fmi_entry(Fmi2Slave.get_string)
-    set_real = fmi_entry(Fmi2Slave.set_real)
     set_integer = fmi_entry(Fmi2Slave.set_integer)
     set_boolean = fmi_entry(Fmi2Slave.set_boolean)
     set_string = fmi_entry(Fmi2Slave.set_string)
+
+    # Real values by value reference: pythonfmu calls one getter or setter closure per variable
+    # (with a type check each); these gather the array-backed inputs and outputs a slice at a
+    # time, by a plan made once per value-reference list (a master's hot loop asks for the same
+    # few lists every step). The values are the same: the same array elements as floats.
+    # Anything else (parameters, calculated values, a wrong type, an unknown value reference)
+    # and every read in initialisation mode (which brings the static start up to date) take
+    # pythonfmu's own path.
+    @fmi_entry
+    def get_real(self, vrs):
+        if self._mode != INITIALIZING:
+            key = tuple(vrs)
+            plan = self._get_plans.get(key)
+            if plan is None:
+                plan = self._get_plans[key] = _plan(key, self._outputs_by_vr, self._inputs_by_vr)
+            if plan:
+                refreshes, runs = plan
+                for refresh in refreshes:
+                    refresh()
+                if len(runs) == 1:
+                    array, where, _, _ = runs[0]
+                    return array[where].tolist()
+                out = []
+                for array, where, _, _ in runs:
+                    out += array[where].tolist()
+                return out
+        return Fmi2Slave.get_real(self, vrs)
+
+    @fmi_entry
+    def set_real(self, vrs, values):
+        key = tuple(vrs)
+        plan = self._set_plans.get(key)
+        if plan is None:
+            plan = self._set_plans[key] = _plan(key, self._inputs_by_vr)
+        if plan and len(values) == len(key):
+            for array, where, start, stop in plan[1]:
+                array[where] = values[start:stop]
+            return None
+        return Fmi2Slave.set_real(self, vrs, values)
 
     # -- state (rollback and serialisation of the whole model, not only the variables) ----------
     @fmi_entry
@@ -287,3 +334,42 @@ class Slave(Fmi2Slave):
                         for k in arrays.files}
         except Exception as exc:
             return {"invalid": f"not a serialized state of this FMU ({type(exc).__name__}: {exc})"}
+
+
+def _plan(vrs: tuple, *tables: dict):
+    """(refreshes, runs) that read or write the variables `vrs` in order, each run (array,
+    slice or index list, start, stop) covering vrs[start:stop] in one array (a variable held
+    in a row view of a 2-D array, such as a compliance row, counts as an element of that whole
+    array, so that one run covers the matrix); False when some value reference is in none of
+    `tables` (pythonfmu's own path then handles it)."""
+    cells, flats = [], {}
+    for vr in vrs:
+        cell = next((table[vr] for table in tables if vr in table), None)
+        if cell is None:
+            return False
+        array, index, refresh = cell
+        base = array.base
+        if (isinstance(base, np.ndarray) and base.base is None and base.flags.c_contiguous
+                and array.ndim == 1 and base.dtype == array.dtype):
+            flat = flats.setdefault(id(base), base.reshape(-1))
+            offset = (array.ctypes.data - base.ctypes.data) // base.itemsize
+            array, index = flat, offset + index * (array.strides[0] // base.itemsize)
+        cells.append((array, index, refresh))
+    refreshes = []
+    for _, _, refresh in cells:
+        if refresh is not None and refresh not in refreshes:
+            refreshes.append(refresh)
+    runs = []
+    start = 0
+    while start < len(cells):
+        array = cells[start][0]
+        stop = start + 1
+        while stop < len(cells) and cells[stop][0] is array:
+            stop += 1
+        indices = [cell[1] for cell in cells[start:stop]]
+        first = indices[0]
+        where = (slice(first, first + len(indices)) if indices == list(range(
+            first, first + len(indices))) else np.array(indices))
+        runs.append((array, where, start, stop))
+        start = stop
+    return refreshes, runs

@@ -77,7 +77,7 @@ class Execution:
         observers = [recorder] + ([ProgressObserver(progress, T)] if progress else [])
         for obs in observers:
             obs.started(tick)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for i in range(1, T):
             if stop is not None and stop():
                 raise Interrupted(f"stopped at t = {(i - 1) * dt:.4f} s", recorder.partial())
@@ -94,6 +94,7 @@ class Execution:
             for obs in observers:
                 obs.step_complete(i, tick)
         info["wall_time_s"] = time.perf_counter() - t0
+        info["cpu_time_s"] = time.process_time() - c0  # this process's CPU (a shared machine)
         info.update(self.algorithm.summary(T - 1))
         for obs in observers:
             obs.finished()

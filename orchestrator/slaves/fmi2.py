@@ -22,6 +22,7 @@ from typing import Any, Iterable, Mapping, Sequence
 from .base import SlaveBase, SlaveError, free_instance
 
 log = logging.getLogger(__name__)
+_WARNING = 1  # fmi2Warning: a worse status is an error (fmpy's rule)
 
 
 class FmuSlave(SlaveBase):
@@ -49,6 +50,7 @@ class FmuSlave(SlaveBase):
             shutil.rmtree(self._dir, ignore_errors=True)
             raise
         self._vr_cache: dict[tuple, list[int]] = {}
+        self._raw_do_step = None  # fmi2DoStep bound to this instance (`raw_step`)
 
     # -- logging --------------------------------------------------------------------------------
     def _make_callbacks(self):
@@ -106,12 +108,35 @@ class FmuSlave(SlaveBase):
                            lambda: self._fmu.setString(vr, [str(v) for v in vals]))
 
     def fast(self, names: Sequence[str]):
-        """(set, get) callables bound to these variables' value references, for hot loops: no
-        name lookup, no conversion; errors surface as fmpy's FMICallException, which the caller
-        turns into a SlaveError with `error()`."""
+        """(set, get) callables bound to these variables' value references, for hot loops:
+        fmi2SetReal / fmi2GetReal called directly (fmpy's own functions, with the argument
+        types fmpy declared) on value-reference and value arrays made once here, so a step
+        allocates no ctypes array and goes through no wrapper; `get()` returns a list of
+        floats, as fmpy's getReal does. Errors surface as fmpy's FMICallException (a status
+        worse than Warning, as fmpy raises it), which the caller turns into a SlaveError with
+        `error()`."""
+        from fmpy.fmi1 import FMICallException
+        from fmpy.fmi2 import fmi2Real, fmi2ValueReference
+
         vr = self.vrs(names)
-        fmu = self._fmu
-        return (lambda values: fmu.setReal(vr, values)), (lambda: fmu.getReal(vr))
+        n = len(vr)
+        refs, into, out = (fmi2ValueReference * n)(*vr), (fmi2Real * n)(), (fmi2Real * n)()
+        component, dll = self._fmu.component, self._fmu.dll
+        set_c, get_c = dll.fmi2SetReal, dll.fmi2GetReal
+
+        def set_(values):
+            into[:] = values
+            status = set_c(component, refs, n, into)
+            if status > _WARNING:
+                raise FMICallException(function="fmi2SetReal", status=status)
+
+        def get():
+            status = get_c(component, refs, n, out)
+            if status > _WARNING:
+                raise FMICallException(function="fmi2GetReal", status=status)
+            return out[:]
+
+        return set_, get
 
     def set_real(self, names: Sequence[str], values: Iterable[float]) -> None:
         vr = self.vrs(names)
@@ -151,9 +176,22 @@ class FmuSlave(SlaveBase):
         self._call("reset", self._fmu.reset)
 
     def raw_step(self, t: float, dt: float) -> None:
-        """doStep without the error wrapping (hot loops; see `fast`)."""
-        self._fmu.doStep(currentCommunicationPoint=t, communicationStepSize=dt,
-                         noSetFMUStatePriorToCurrentPoint=not self.can_get_set_state)
+        """fmi2DoStep called directly, without the error wrapping (hot loops; see `fast`): a
+        status worse than Warning raises fmpy's FMICallException."""
+        step = self._raw_do_step
+        if step is None:
+            from fmpy.fmi1 import FMICallException
+
+            do_step, component = self._fmu.dll.fmi2DoStep, self._fmu.component
+            flag = not self.can_get_set_state
+
+            def step(t, dt):
+                status = do_step(component, t, dt, flag)
+                if status > _WARNING:
+                    raise FMICallException(function="fmi2DoStep", status=status)
+
+            self._raw_do_step = step
+        step(t, dt)
 
     def get_state(self):
         return self._call("getFMUstate", self._fmu.getFMUstate)
