@@ -47,6 +47,13 @@ the other set; the equation is strictly monotone, so one of the two is consisten
 switch inside a sub-step costs a local error of O(h^2) once per switch, so the global order stays
 two. Inputs are either held over the step or ramped linearly from start to end values; the wire
 height enters at each sub-step end, the speed is held.
+
+Cost. With the contact set held the n sub-steps are linear in the state, the wire's start and
+ramp and the load, so a step is one matrix product (`_affine_operator`, made once per step
+length and contact set) that also gives the penetration at each sub-step's end; when every
+penetration agrees with the held set the product is the step, otherwise (a contact switch) the
+sub-steps are taken one by one. The two agree to round-off (tests/test_pantograph.py): the
+product costs about 1/8 of the sub-step loop, most steps of a run in contact take it.
 """
 
 from __future__ import annotations
@@ -257,10 +264,11 @@ class LumpedPantograph:
     displacements, velocities, accelerations, contact set, roof preload, last inputs). The caller
     owns the clock: `time` only sums the step lengths it is given.
 
-    Speed: the state vectors are kept as tuples of Python floats and the element-wise Newmark
-    updates are done on floats, in the same order of operations as the array expressions of the
-    docstring (IEEE arithmetic is the same either way); only the matrix-vector products go
-    through numpy, so the results do not depend on that choice.
+    Speed: the state vectors are kept as tuples of Python floats; a step whose contact set holds
+    is one matrix product (module docstring, "Cost"); a step with a contact switch runs the
+    unrolled sub-steps, whose element-wise Newmark updates are done on floats in the same order
+    of operations as the array expressions of the docstring (IEEE arithmetic is the same either
+    way; only the matrix-vector products go through numpy).
     """
 
     def __init__(self, params: PantographParams, *, max_substep: float = DEFAULT_MAX_SUBSTEP_S):
@@ -283,6 +291,7 @@ class LumpedPantograph:
         self._chain_without_roof = _chain(params.stiffness_N_per_m[:-1] + (0.0,), self._n)
         self._operators: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self._plans: dict[float, _Plan] = {}
+        self._affine: dict[tuple[float, bool], np.ndarray] = {}  # `_affine_operator`
         self._force_key: tuple[float, float, float] | None = None  # (speed, preload, change)
         self._force_vector: tuple[float, ...] = ()
         self._uplift_change = 0.0
@@ -402,9 +411,21 @@ class LumpedPantograph:
             self._force_vector = tuple(self._external_force(v, self._preload).tolist())
             self._force_key = key
 
-        self._u, self._v, self._a, contact, penetration = self._substeps(
-            self._u, self._v, self._a, self._contact, self._force_vector, w0, w1 - w0,
-            self._ref, plan)
+        contact = self._contact
+        op = self._affine.get((step_s, contact))
+        if op is None:
+            op = self._affine_operator(step_s, contact, plan)
+        n = self._n
+        y = op.dot(np.array(self._u + self._v + self._a + (w0 - self._ref, w1 - w0)
+                            + self._force_vector)).tolist()
+        ends = y[3 * n:]  # the penetration at each sub-step's end
+        if (min(ends) >= 0.0) if contact else (max(ends) < 0.0):  # no contact switch
+            self._u, self._v, self._a = tuple(y[:n]), tuple(y[n:2 * n]), tuple(y[2 * n:3 * n])
+            penetration = ends[-1]
+        else:  # the contact switches within the step: sub-step by sub-step
+            self._u, self._v, self._a, contact, penetration = self._substeps(
+                self._u, self._v, self._a, contact, self._force_vector, w0, w1 - w0,
+                self._ref, plan)
         self._contact = contact
         self._force = self._ks * penetration if contact and penetration > 0.0 else 0.0
 
@@ -510,6 +531,36 @@ class LumpedPantograph:
                      self._masses, self._ks, np.empty(self._n))
         self._plans[dt] = plan
         return plan
+
+    def _affine_operator(self, dt: float, contact: bool, plan: _Plan) -> np.ndarray:
+        """The step of length dt with the contact set held, as one matrix: the sub-steps are
+        linear in z = (u, v, a, w0 - ref, w1 - w0, load), so [u, v, a at the end; the
+        penetration at each sub-step's end] = A z. Built by running the sub-step recursion of
+        `_substeps_2` on the coefficient rows of z (the same formula, applied to the unit
+        vectors). `step` uses it when every penetration agrees with the held contact set,
+        i.e. when the sub-step loop would not switch; the result then differs from the loop's
+        by round-off only (about 1e-16 relative per step: tests/test_pantograph.py)."""
+        n = self._n
+        unit = np.eye(4 * n + 2)
+        u, v, a = unit[:n].copy(), unit[n:2 * n].copy(), unit[2 * n:3 * n].copy()
+        start, ramp, load = unit[3 * n], unit[3 * n + 1], unit[3 * n + 2:]
+        inv_free, inv_contact = self._operator(plan.h)
+        inverse = inv_contact if contact else inv_free
+        masses = np.asarray(self._masses)[:, None]
+        ends = []
+        for fraction in plan.fractions:
+            gap = start + ramp * fraction
+            rhs = load - self._stiffness @ u + masses * (plan.c4h * v + a) + self._damping @ v
+            if contact:
+                rhs[_HEAD] -= self._ks * (u[_HEAD] - gap)
+            du = inverse @ rhs
+            ends.append(u[_HEAD] + du[_HEAD] - gap)
+            u, a, v = u + du, plan.c4h2 * (du - plan.h * v) - a, plan.c2h * du - v
+        op = np.vstack([u, v, a, np.array(ends)])
+        if len(self._affine) > 16:
+            self._affine.clear()
+        self._affine[(dt, contact)] = op
+        return op
 
     def _operator(self, h: float) -> tuple[np.ndarray, np.ndarray]:
         """Inverse effective stiffness (free, in contact) of a Newmark sub-step of length h."""

@@ -21,6 +21,7 @@ from pantograph_fmu import (
     load_preset,
     system_matrices,
 )
+from tolerances import PANTOGRAPH_STEP_REL
 
 # Tolerances, each with its reason.
 # Eigenvalues of a 2x2 problem by two routes (closed form, LAPACK): round-off only.
@@ -395,13 +396,18 @@ def reference_substeps(p, u, v, a, contact, force, gaps, h):
 
 
 @pytest.mark.parametrize("name", ["en50318-2002", "benchmark-3mass"])
-def test_substeps_round_as_the_array_form(name):
+def test_steps_follow_the_array_form(name):
+    """Each step against the Newmark sub-steps written with whole arrays, from the same state:
+    a step whose contact set holds is one matrix product (the sub-steps composed), equal to the
+    array form to round-off; a step in which the contact switches is taken sub-step by sub-step
+    by the unrolled float code, which rounds exactly as the array form does."""
     p = load_preset(name)
     model = LumpedPantograph(p, max_substep=1e-4)
     model.initialize(WIRE_HEIGHT_M)
     force = loads(p, 0.0)
     force[-1] += model.roof_preload
-    w_prev, contacts = WIRE_HEIGHT_M, set()
+    w_prev, contacts, switches = WIRE_HEIGHT_M, set(), 0
+    errors, scales = [0.0] * 3, [0.0] * 3
     for n in range(300):                        # a 3 cm wire jump: losses of contact, impacts
         w = WIRE_HEIGHT_M + (0.03 if 100 <= n < 200 else 0.0) + 1e-3 * math.sin(0.1 * n)
         s = model.get_state()
@@ -409,12 +415,42 @@ def test_substeps_round_as_the_array_form(name):
         u, v, a, contact = reference_substeps(p, s.displacements, s.velocities, s.accelerations,
                                               s.in_contact, force, gaps, 1e-3 / 10)
         model.step(1e-3, w_prev, 0.0, 0.0, wire_height_end=w)
-        s = model.get_state()
-        assert (s.displacements.tobytes(), s.velocities.tobytes(), s.accelerations.tobytes(),
-                s.in_contact) == (u.tobytes(), v.tobytes(), a.tobytes(), contact)
+        after = model.get_state()
+        assert after.in_contact == contact
+        if contact != s.in_contact:  # switched within the step: the sub-step code, exactly
+            switches += 1
+            assert (after.displacements.tobytes(), after.velocities.tobytes(),
+                    after.accelerations.tobytes()) == (u.tobytes(), v.tobytes(), a.tobytes())
+        for i, (got, want) in enumerate(((after.displacements, u), (after.velocities, v),
+                                         (after.accelerations, a))):
+            errors[i] = max(errors[i], float(np.max(np.abs(got - want))))
+            scales[i] = max(scales[i], float(np.max(np.abs(want))))
         contacts.add(contact)
         w_prev = w
-    assert contacts == {True, False}
+    assert contacts == {True, False} and switches >= 2
+    for error, scale in zip(errors, scales):  # relative to each quantity's scale in the run
+        assert error <= PANTOGRAPH_STEP_REL * scale
+
+
+def test_contact_force_of_a_held_contact_step_matches_the_substeps():
+    """The contact force after a step in contact (k_s times the last sub-step's penetration)
+    from the composed step equals the sub-step recursion's to round-off."""
+    p = load_preset("en50318-2002")
+    model = LumpedPantograph(p)
+    model.initialize(WIRE_HEIGHT_M, speed=300.0 * KM_H)
+    force = loads(p, 300.0 * KM_H)
+    force[-1] += model.roof_preload
+    for n in range(50):
+        w = WIRE_HEIGHT_M + 2e-4 * math.sin(0.3 * n)  # 6 cm/s: the head follows
+        s = model.get_state()
+        gaps = [s.wire_height + (w - s.wire_height) * (k / 10) - s.reference_height
+                for k in range(1, 11)]
+        u, _, _, contact = reference_substeps(p, s.displacements, s.velocities, s.accelerations,
+                                              s.in_contact, force, gaps, 1e-3 / 10)
+        model.step(1e-3, s.wire_height, 0.0, 300.0 * KM_H, wire_height_end=w)
+        assert contact and model.in_contact
+        want = p.contact_stiffness_N_per_m * (u[0] - gaps[-1])
+        assert abs(model.contact_force - want) <= PANTOGRAPH_STEP_REL * abs(want)
 
 
 def test_state_is_an_independent_copy():

@@ -70,3 +70,11 @@ MODAL_STATIC_ABS_M = 1e-6
 # carry relative errors of ~1e-9 (measured 1.6e-9); 1e-7 still tells any missed or doubled mode
 # apart (neighbouring eigenvalues differ by per cents).
 EIGENVALUE_REL = 1e-7
+
+# The pantograph's step with the contact set held is one matrix product (the sub-steps composed,
+# model.py `_affine_operator`) instead of ten sub-steps: the same arithmetic in another order,
+# so one step agrees with the sub-step recursion to round-off (measured ~1e-15 relative to the
+# state's scale); whole runs of every master algorithm agree with the sub-step model to 3e-13
+# of the force's scale (implicit: 2e-11, its Newton stops at 1e-7 relative, so round-off moves
+# where it stops). 1e-12 per step is far above round-off, far below anything physical.
+PANTOGRAPH_STEP_REL = 1e-12
