@@ -187,12 +187,14 @@ class CatenaryStepper:
         p = self._pred_key
         if p is None or abs(dt - p[0]) > 1e-12 * dt:
             return False
-        return max(np.max(np.abs(x0 - p[1])), np.max(np.abs(x1 - p[2])),
-                   np.max(np.abs(f0 - p[3]))) <= 1e-9
+        # one array operation for the three (a NaN never matches)
+        return bool(np.max(np.abs(np.concatenate((x0, x1, f0)) - p[4])) <= 1e-9)
 
     def _clamp(self, x):
-        lo, hi = self.dyn.setup.node_x[0], self.dyn.setup.node_x[-1]
-        return np.clip(x, lo, hi)  # a slot off the line carries no force and sees the end
+        # a slot off the line carries no force and sees the end (np.clip's values; a tenth of
+        # its cost on arrays of a few slots)
+        setup = self.dyn.setup
+        return np.minimum(np.maximum(x, setup.node_x[0]), setup.node_x[-1])
 
     def _outputs(self, heights=None) -> None:
         d = self.dyn
@@ -213,7 +215,8 @@ class CatenaryStepper:
             self._pred = d.predict(h, x1, self._f, self._x, loaded=self._active)
             if k == tries - 1 or d.refine(self._pred, f_likely):
                 break
-        self._pred_key = (h, self._x.copy(), x1.copy(), self._f.copy())
+        self._pred_key = (h, self._x.copy(), x1.copy(), self._f.copy(),
+                          np.concatenate((self._x, x1, self._f)))
 
     @property
     def w_free(self) -> np.ndarray:
