@@ -161,13 +161,14 @@ class CatenaryStepper:
 
     # -- stepping ------------------------------------------------------------------------------
     def do_step(self, dt: float, x, speed, f, f_rate) -> None:
-        x, speed, f, f_rate = (np.asarray(a, float).reshape(self.n)
-                               for a in (x, speed, f, f_rate))
+        n = self.n
+        x, speed = np.asarray(x, float).reshape(n), np.asarray(speed, float).reshape(n)
+        f, f_rate = np.asarray(f, float).reshape(n), np.asarray(f_rate, float).reshape(n)
         x1 = self._clamp(x + speed * dt)
         f1 = f + f_rate * dt
-        new = ~self._active & ((f != 0.0) | (f1 != 0.0))
+        new = None if self._active.all() else ~self._active & ((f != 0.0) | (f1 != 0.0))
         heights = None
-        if new.any():  # a slot starts carrying force: the prediction did not include it
+        if new is not None and new.any():  # a slot starts carrying force: not predicted
             self._active |= new
             self.dyn.step(dt, x, x1, f, f1)
         elif self._pred is not None and self._matches(dt, x, x1, f):
@@ -188,7 +189,7 @@ class CatenaryStepper:
         if p is None or abs(dt - p[0]) > 1e-12 * dt:
             return False
         # one array operation for the three (a NaN never matches)
-        return bool(np.max(np.abs(np.concatenate((x0, x1, f0)) - p[4])) <= 1e-9)
+        return bool(np.max(np.abs(np.concatenate((x0, x1, f0)) - p[1])) <= 1e-9)
 
     def _clamp(self, x):
         # a slot off the line carries no force and sees the end (np.clip's values; a tenth of
@@ -215,8 +216,7 @@ class CatenaryStepper:
             self._pred = d.predict(h, x1, self._f, self._x, loaded=self._active)
             if k == tries - 1 or d.refine(self._pred, f_likely):
                 break
-        self._pred_key = (h, self._x.copy(), x1.copy(), self._f.copy(),
-                          np.concatenate((self._x, x1, self._f)))
+        self._pred_key = (h, np.concatenate((self._x, x1, self._f)))  # `_matches`
 
     @property
     def w_free(self) -> np.ndarray:

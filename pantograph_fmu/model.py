@@ -450,18 +450,21 @@ class LumpedPantograph:
         if not (math.isfinite(g) and g >= 0.0):
             raise ValueError(f"compliance: expected a wire compliance >= 0 m/N, got {compliance!r}")
         w_free = float(wire_height_free)
-        saved = self.get_state()
+        saved = self._fields()  # what a step changes, restored before each further trial
         # h(f) = P(w_free + g f) - f is strictly decreasing (P falls as the wire rises): one root,
         # kept in a bracket [lo, hi]; Newton steps with the secant slope, bisection when a step
         # leaves the bracket (the contact switch makes P piecewise linear).
         lo, hi = 0.0, math.inf
         f = max(self._force, 0.0)
-        slope = self._contact_slope(float(dt), saved)
+        slope = self.__dict__.get("_slopes", {}).get(float(dt))
+        if slope is None:
+            slope = self._contact_slope(float(dt), self.get_state())
         w_prev = p_prev = None
         for it in range(40):
             w_end = w_free + g * f
             if it:
-                self.set_state(saved)
+                (self._time, self._time_error, self._u, self._v, self._a, self._contact,
+                 self._force, self._wire, self._wire_velocity, self._speed) = saved
             self.step(dt, wire_height, wire_velocity, speed, wire_height_end=w_end)
             p = self._force
             r = p - f
@@ -481,6 +484,13 @@ class LumpedPantograph:
         logger.warning("pantograph: implicit contact with the wire did not converge in 40 trial "
                        "steps (residual %.3e N)", r)
         return w_end
+
+    def _fields(self) -> tuple:
+        """The state a step changes (the reference height and the preload it does not), as
+        `step_against` saves it between trials: the values themselves (floats and tuples of
+        floats), so restoring them is exact."""
+        return (self._time, self._time_error, self._u, self._v, self._a, self._contact,
+                self._force, self._wire, self._wire_velocity, self._speed)
 
     def _contact_slope(self, dt: float, saved: PantographState) -> float:
         """d(end contact force)/d(end wire height) of a step of dt in contact: a property of the
