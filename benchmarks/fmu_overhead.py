@@ -5,11 +5,16 @@ Per driver it prints the stepping cost per step in microseconds of CPU time (thi
 BLAS pinned to one thread; the machine is shared, so CPU time, not wall time, and the fastest of
 --repeat interleaved runs), the real-time factor that cost gives, and the layers of a step:
 
-- catenary core: the catenary's own predict / commit / support uplift, timed inside the direct
-  run (the FMU does the same work per step);
-- FMI layer: FMU driver minus in-process driver (ctypes, fmpy and pythonfmu's C wrapper);
-- master + pantograph + FMI: FMU driver minus the catenary core (what this benchmark's issue
-  holds to <= 60 us per step).
+- catenary core: the catenary model's own methods (predict, commit, refine, step, support
+  uplift, wire heights, states), timed inside each run (the FMU's Python runs in this process,
+  so its bundled core is timed where it runs);
+- the rest: master, pantograph, the slave adapters and, through fmpy, the FMI layer;
+- FMI layer: the rest of the FMU driver minus the rest of the in-process driver (ctypes, fmpy
+  and pythonfmu's C wrapper; the issue asks for it in microseconds);
+- master + pantograph + FMI: the rest of the FMU driver (the issue's target: <= 60 us).
+
+Only the stepping is timed (from the end of the first step to the last, by the progress
+callback): the static start and, for the FMUs, the line's set-up inside initialisation are not.
 
 `--compare PATH` runs the same measurement with the code of another checkout (a git worktree of
 main, say) in a second process, interleaved run by run with this one, and prints both and the
@@ -45,48 +50,78 @@ def _scenario(model: str, end_m: float):
                             start_m=30.0, end_m=end_m, time_step_s=1e-3)
 
 
-def _timed_catenary(catenary, spent: list) -> None:
-    """The core's per-step methods timed (CPU) into spent[0]."""
-    for name in ("predict", "commit", "support_uplift", "step"):
-        method = getattr(catenary, name, None)
-        if method is None:
-            continue
+CORE_METHODS = ("predict", "commit", "refine", "step", "support_uplift", "wire_height",
+                "wire_velocity", "get_state", "set_state")
+_spent = [0.0]  # CPU seconds inside the catenary model core (outermost calls only)
+_depth = [0]
 
-        def timed(*args, _method=method, **kwargs):
-            c0 = time.process_time()
-            try:
-                return _method(*args, **kwargs)
-            finally:
-                spent[0] += time.process_time() - c0
 
-        setattr(catenary, name, timed)
+def _timed(method):
+    def timed(*args, **kwargs):
+        if _depth[0]:
+            return method(*args, **kwargs)
+        _depth[0] = 1
+        c0 = time.process_time()
+        try:
+            return method(*args, **kwargs)
+        finally:
+            _spent[0] += time.process_time() - c0
+            _depth[0] = 0
+    timed.ocl_timed = True
+    return timed
+
+
+def _time_catenary_classes(classes) -> None:
+    """Times the catenary core's per-step methods on `classes` and their bases (once per
+    class object)."""
+    for cls in {c for k in classes for c in k.__mro__}:
+        for name in CORE_METHODS:
+            method = cls.__dict__.get(name)
+            if callable(method) and not getattr(method, "ocl_timed", False):
+                setattr(cls, name, _timed(method))
+
+
+def _bundled_core_classes() -> list:
+    """The catenary core classes of the FMU's bundled copy of catenary_fmu, as loaded now: the
+    FMU's Python runs in this process (both through fmpy and in-process), so its core is timed
+    inside the very run it is part of. A new extraction may import the copy afresh: called
+    after every FMU is opened."""
+    names = {"ocl_catenary_core.dynamics": "CatenaryDynamics",
+             "ocl_catenary_core.modal": "ModalCatenaryDynamics"}
+    found = [getattr(sys.modules[m], c) for m, c in names.items() if m in sys.modules]
+    if not found:
+        raise SystemExit("the FMU's catenary core (ocl_catenary_core) is not loaded")
+    return found
 
 
 def _one_run(scenario, driver: str, fmus) -> dict:
-    """One run: CPU and wall time of the stepping loop per step; the catenary core's share
-    (direct driver only)."""
+    """One run: CPU and wall time of the stepping loop per step, and the catenary model core's
+    share of the CPU time, timed inside the run."""
     from orchestrator.master.execution import Execution
     from orchestrator.runs.systems import core_system, fmu_system
 
-    spent = [0.0]
     if driver == "direct":
         system, _ = core_system(scenario)
-        _timed_catenary(system.catenary, spent)
+        _time_catenary_classes([type(system.catenary)])
     else:
         system, _ = fmu_system(scenario, fmus, in_process=driver == "in-process")
+        _time_catenary_classes(_bundled_core_classes())
     try:
         execution = Execution(scenario, system)
-        c0, t0 = time.process_time(), time.perf_counter()
-        ts = execution.run()
-        cpu, wall = time.process_time() - c0, time.perf_counter() - t0
+        marks = []  # (CPU, wall, core) after the first step and at the end: the stepping only
+
+        def progress(fraction):
+            marks.append((time.process_time(), time.perf_counter(), _spent[0]))
+
+        ts = execution.run(progress)
     finally:
         system.close()
-    n = len(ts.time_s) - 1
-    out = {"cpu_us": 1e6 * cpu / n, "wall_us": 1e6 * wall / n, "steps": n,
-           "simulated_s": float(ts.time_s[-1]), "master": ts.info.get("master", "")}
-    if driver == "direct":
-        out["catenary_us"] = 1e6 * spent[0] / n
-    return out
+    (c0, t0, s0), (c1, t1, s1) = marks[0], marks[-1]
+    cpu, wall, n = c1 - c0, t1 - t0, len(ts.time_s) - 2
+    _spent[0] = s1 - s0
+    return {"cpu_us": 1e6 * cpu / n, "wall_us": 1e6 * wall / n, "steps": n,
+            "catenary_us": 1e6 * _spent[0] / n, "simulated_s": float(ts.time_s[-1]),
+            "master": ts.info.get("master", "")}
 
 
 def worker(model: str, end_m: float) -> None:
@@ -97,10 +132,12 @@ def worker(model: str, end_m: float) -> None:
 
     fmus = build_fmus(tempfile.mkdtemp(prefix="ocl-bench-"))
     scenario = _scenario(model, end_m)
-    _one_run(_scenario(model, 60.0), "direct", fmus)  # the modes' cache, imports: not timed
+    warm = _scenario(model, 60.0)
+    for driver in DRIVERS:  # the modes' cache, imports: not timed
+        _one_run(warm, driver, fmus)
     print(json.dumps({"ready": True}), flush=True)
-    for _ in sys.stdin:
-        print(json.dumps({d: _one_run(scenario, d, fmus) for d in DRIVERS}), flush=True)
+    for line in sys.stdin:  # one driver's run per line
+        print(json.dumps(_one_run(scenario, line.strip(), fmus)), flush=True)
 
 
 class _Worker:
@@ -119,8 +156,8 @@ class _Worker:
             raise SystemExit(f"the benchmark worker of {self.root} stopped (see its messages)")
         return json.loads(line)
 
-    def run(self) -> dict:
-        self.proc.stdin.write("run\n")
+    def run(self, driver: str) -> dict:
+        self.proc.stdin.write(driver + "\n")
         self.proc.stdin.flush()
         return self._read()
 
@@ -130,32 +167,35 @@ class _Worker:
 
 
 def _best(runs: list[dict]) -> dict:
-    best = {d: min(r[d]["cpu_us"] for r in runs) for d in DRIVERS}
-    best["catenary"] = min(r["direct"]["catenary_us"] for r in runs)
-    best["simulated_s"] = runs[0]["fmu"]["simulated_s"]
-    best["master"] = runs[0]["fmu"]["master"]
-    best["fmi_layer"] = best["fmu"] - best["in-process"]
-    best["overhead"] = best["fmu"] - best["catenary"]
+    """The fastest of the repetitions, per driver: the whole step, the catenary core inside
+    it and the rest (master, pantograph, slave adapters, FMI layer)."""
+    best = {"simulated_s": runs[0]["fmu"]["simulated_s"], "master": runs[0]["fmu"]["master"]}
+    for d in DRIVERS:
+        best[d] = min(r[d]["cpu_us"] for r in runs)
+        best[d + " catenary"] = min(r[d]["catenary_us"] for r in runs)
+        best[d + " rest"] = min(r[d]["cpu_us"] - r[d]["catenary_us"] for r in runs)
+    best["fmi_layer"] = best["fmu rest"] - best["in-process rest"]
     return best
 
 
 def _table(name: str, b: dict) -> list[str]:
     rows = [f"{name}: EN 50318 300 km/h, {b['simulated_s']:.2f} s simulated, 1 ms steps "
             f"(FMU master: {b['master']})",
-            f"  {'':30} {'us/step (CPU)':>14} {'real-time factor':>17}"]
+            f"  {'us per step (CPU)':30} {'whole step':>11} {'catenary core':>14} "
+            f"{'the rest':>9} {'real-time factor':>17}"]
     for label, key in (("direct (model cores)", "direct"), ("FMU slaves in-process", "in-process"),
                        ("FMUs + fmpy", "fmu")):
-        rows.append(f"  {label:30} {b[key]:14.1f} {1e6 * 1e-3 / b[key]:17.2f}")
-    rows += [f"  {'catenary core (in direct)':30} {b['catenary']:14.1f}",
-             f"  {'FMI layer (fmu - in-process)':30} {b['fmi_layer']:14.1f}",
-             f"  {'master + pantograph + FMI':30} {b['overhead']:14.1f}   (fmu - catenary "
-             "core; target <= 60)"]
+        rows.append(f"  {label:30} {b[key]:11.1f} {b[key + ' catenary']:14.1f} "
+                    f"{b[key + ' rest']:9.1f} {1e3 / b[key]:17.2f}")
+    rows += [f"  FMI layer (the rest, fmu - in-process): {b['fmi_layer']:.1f} us per step",
+             f"  master + pantograph + FMI (the rest of the FMU step): {b['fmu rest']:.1f} us "
+             "per step (target <= 60)"]
     return rows
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=3,
+    ap.add_argument("--repeat", type=int, default=5,
                     help="runs of each driver, interleaved; the fastest of each is reported")
     ap.add_argument("--model", choices=("modal", "full"), default="modal",
                     help="the catenary model (default modal: the fast path)")
@@ -180,8 +220,12 @@ def main() -> None:
     runs: dict[str, list] = {name: [] for name in roots}
     try:
         for rep in range(args.repeat):
-            for name, w in workers.items():  # interleaved: both see the same machine load
-                runs[name].append(w.run())
+            results = {name: {} for name in workers}
+            for driver in DRIVERS:  # interleaved run by run: both see the same machine load
+                for name, w in workers.items():
+                    results[name][driver] = w.run(driver)
+            for name in workers:
+                runs[name].append(results[name])
             print(f"  repetition {rep + 1}/{args.repeat} done", file=sys.stderr, flush=True)
     finally:
         for w in workers.values():
@@ -196,12 +240,12 @@ def main() -> None:
         print("\n".join(_table(f"compared with {roots['compare']}", best["compare"])))
         a, b = best["this"], best["compare"]
         print("change (this / compared):")
-        for key, label in (("direct", "direct"), ("in-process", "in-process"), ("fmu", "FMUs"),
-                           ("overhead", "master + pantograph + FMI"),
-                           ("fmi_layer", "FMI layer")):
-            print(f"  {label:30} {b[key]:8.1f} -> {a[key]:8.1f} us/step "
-                  f"({a[key] / b[key]:.2f}x)" if b[key] > 0 else f"  {label}: -")
-
+        for key, label in (("direct", "direct, whole step"), ("in-process", "in-process, whole"),
+                           ("fmu", "FMUs, whole step"), ("fmu catenary", "FMUs, catenary core"),
+                           ("fmu rest", "master + pantograph + FMI"),
+                           ("direct rest", "direct, the rest"), ("fmi_layer", "FMI layer")):
+            print(f"  {label:30} {b[key]:8.1f} -> {a[key]:8.1f} us/step"
+                  + (f" ({a[key] / b[key]:.2f}x)" if b[key] > 0 else ""))
 
 if __name__ == "__main__":
     main()
