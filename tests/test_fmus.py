@@ -7,6 +7,7 @@ The FMUs are built once per session into a temporary folder (`fmus` fixture); ru
 from __future__ import annotations
 
 import hashlib
+import math
 import re
 import shutil
 import subprocess
@@ -672,3 +673,39 @@ def test_master_trial_steps_match_the_pantographs_own_implicit_contact(fmus):
                        end_m=30.0 + SPEED * 0.3, time_step_s=H).contact_force_N[:, 0]
 
     np.testing.assert_allclose(force(False), force(True), atol=1e-4)
+
+
+def test_the_fast_calls_answer_as_fmpys_own(fmus):
+    """FmuSlave.fast and raw_step call fmi2SetReal / GetReal / DoStep directly on arrays made
+    once: the values are fmpy's getReal's, repeated calls do not mix up their buffers, and a
+    failed step raises fmpy's FMICallException (Discard or worse), as fmpy's doStep does."""
+    from fmpy.fmi1 import FMICallException
+
+    from orchestrator.slaves.fmi2 import FmuSlave
+
+    pan = FmuSlave(fmus["Pantograph"], "pantograph_1")
+    try:
+        inputs = ["wire_height", "wire_velocity", "speed", "wire_height_rate"]
+        set_in, get_in = pan.fast(inputs)
+        _, get_out = pan.fast(["contact_force", "head_height"])
+        pan.set_parameters({"preset": "en50318-2002"})
+        pan.enter_initialization(0.0)
+        set_in([5.3, 0.0, 80.0, 0.0])
+        assert get_in() == [5.3, 0.0, 80.0, 0.0] == pan.get_real(inputs)
+        pan.exit_initialization()
+        forces = []
+        for i in range(20):
+            set_in([5.3 + 1e-3 * math.sin(0.5 * i), 0.0, 80.0, 0.0])
+            pan.raw_step(i * 1e-3, 1e-3)
+            out = get_out()
+            assert out == pan.get_real(["contact_force", "head_height"])
+            assert all(type(v) is float for v in out)
+            forces.append(out[0])
+        assert len(set(forces)) > 10 and all(math.isfinite(f) and f > 0 for f in forces)
+        set_in([math.nan, 0.0, 80.0, 0.0])  # the model refuses the step: Discard
+        with pytest.raises(FMICallException) as info:
+            pan.raw_step(0.02, 1e-3)
+        assert info.value.status >= 2
+        assert "pantograph_1" in str(pan.error("step", info.value))
+    finally:
+        pan.terminate()
