@@ -11,7 +11,10 @@ BLAS pinned to one thread; the machine is shared, so CPU time, not wall time, an
 - the rest: master, pantograph, the slave adapters and, through fmpy, the FMI layer;
 - FMI layer: the rest of the FMU driver minus the rest of the in-process driver (ctypes, fmpy
   and pythonfmu's C wrapper; the issue asks for it in microseconds);
-- master + pantograph + FMI: the rest of the FMU driver (the issue's target: <= 60 us).
+- master + pantograph + FMI: the rest of the FMU driver (the issue's target: <= 60 us);
+- FMI layer by call: the calls of a step (a set, a doStep and a get per FMU) timed one by one
+  through fmpy and in-process after a short run, the difference summed per step: robust where
+  the difference of two whole runs drowns in the machine's noise.
 
 Only the stepping is timed (from the end of the first step to the last, by the progress
 callback): the static start and, for the FMUs, the line's set-up inside initialisation are not.
@@ -124,6 +127,55 @@ def _one_run(scenario, driver: str, fmus) -> dict:
             "master": ts.info.get("master", "")}
 
 
+def fmi_calls(model: str, fmus, calls: int = 2000) -> dict:
+    """The FMI layer per call, robust to the machine's load: the calls a predicted-implicit
+    step makes (the catenary's input set and answer get, the pantograph's set, get and doStep),
+    each timed over `calls` calls after a short run, through fmpy and in-process; the layer is
+    the difference. The catenary's doStep is counted at the pantograph's wrapper cost (the same
+    C path; its own step is the catenary core's)."""
+    import timeit
+
+    from orchestrator.master.execution import Execution
+    from orchestrator.runs.systems import fmu_system
+
+    scenario = _scenario(model, 40.0)
+    per_call = {}
+    for driver in ("fmu", "in-process"):
+        system, _ = fmu_system(scenario, fmus, in_process=driver == "in-process")
+        try:
+            Execution(scenario, system).run()
+            cat, pan = system.cat, system.pans[0]
+            supports = [f"support_{j + 1}.uplift" for j in range(system.n_supports)]
+            set_cat = cat.fast(["pantograph_1.x", "pantograph_1.speed", "pantograph_1.force",
+                                "pantograph_1.force_rate"])[0]
+            get_cat = cat.fast(["pantograph_1.wire_height", "pantograph_1.wire_velocity",
+                                "pantograph_1.wire_height_free", "pantograph_1.compliance_1"]
+                               + supports)[1]
+            set_pan = pan.fast(["wire_height", "wire_velocity", "speed", "wire_height_free",
+                                "wire_compliance"])[0]
+            get_pan = pan.fast(["contact_force", "head_height"])[1]
+            x = float(system.support_x_m[0]) + 40.0
+            cat_in, pan_in = [x, SPEED, 120.0, 0.0], [5.3, 0.0, SPEED, 5.3, 0.0]
+            set_pan(pan_in)
+            t = [0.0]
+
+            def step():
+                pan.raw_step(t[0], 1e-3)
+                t[0] += 1e-3
+
+            timed = {"catenary set": lambda: set_cat(cat_in), "catenary get": get_cat,
+                     "pantograph set": lambda: set_pan(pan_in), "pantograph get": get_pan,
+                     "pantograph doStep": step}
+            per_call[driver] = {name: 1e6 * min(timeit.repeat(fn, number=calls, repeat=3)) / calls
+                                for name, fn in timed.items()}
+        finally:
+            system.close()
+    layer = {name: per_call["fmu"][name] - per_call["in-process"][name]
+             for name in per_call["fmu"]}
+    layer["per step"] = sum(layer.values()) + layer["pantograph doStep"]  # + the catenary's
+    return {"per_call": per_call, "layer": layer}
+
+
 def worker(model: str, end_m: float) -> None:
     """Reads one line per repetition on stdin, answers one JSON line of every driver's run."""
     import tempfile
@@ -136,8 +188,10 @@ def worker(model: str, end_m: float) -> None:
     for driver in DRIVERS:  # the modes' cache, imports: not timed
         _one_run(warm, driver, fmus)
     print(json.dumps({"ready": True}), flush=True)
-    for line in sys.stdin:  # one driver's run per line
-        print(json.dumps(_one_run(scenario, line.strip(), fmus)), flush=True)
+    for line in sys.stdin:  # one driver's run per line, or the FMI calls
+        what = line.strip()
+        print(json.dumps(fmi_calls(model, fmus) if what == "calls"
+                         else _one_run(scenario, what, fmus)), flush=True)
 
 
 class _Worker:
@@ -187,7 +241,13 @@ def _table(name: str, b: dict) -> list[str]:
                        ("FMUs + fmpy", "fmu")):
         rows.append(f"  {label:30} {b[key]:11.1f} {b[key + ' catenary']:14.1f} "
                     f"{b[key + ' rest']:9.1f} {1e3 / b[key]:17.2f}")
+    c = b["fmi_calls"]
     rows += [f"  FMI layer (the rest, fmu - in-process): {b['fmi_layer']:.1f} us per step",
+             f"  FMI layer by call (fmu - in-process, us per call): " + ", ".join(
+                 f"{k} {c['per_call']['fmu'][k]:.1f} - {c['per_call']['in-process'][k]:.1f}"
+                 for k in c["per_call"]["fmu"]),
+             f"  FMI layer per step from the calls (a set, a doStep, a get per FMU): "
+             f"{b['fmi_layer_calls']:.1f} us",
              f"  master + pantograph + FMI (the rest of the FMU step): {b['fmu rest']:.1f} us "
              "per step (target <= 60)"]
     return rows
@@ -218,6 +278,7 @@ def main() -> None:
           file=sys.stderr, flush=True)
     workers = {name: _Worker(root, args) for name, root in roots.items()}
     runs: dict[str, list] = {name: [] for name in roots}
+    calls: dict[str, dict] = {}
     try:
         for rep in range(args.repeat):
             results = {name: {} for name in workers}
@@ -226,11 +287,16 @@ def main() -> None:
                     results[name][driver] = w.run(driver)
             for name in workers:
                 runs[name].append(results[name])
+        for name, w in workers.items():
+            calls[name] = w.run("calls")
             print(f"  repetition {rep + 1}/{args.repeat} done", file=sys.stderr, flush=True)
     finally:
         for w in workers.values():
             w.close()
     best = {name: _best(r) for name, r in runs.items()}
+    for name in best:
+        best[name]["fmi_calls"] = calls[name]
+        best[name]["fmi_layer_calls"] = calls[name]["layer"]["per step"]
     if args.json:
         print(json.dumps({name: {"root": str(roots[name]), **b} for name, b in best.items()},
                          indent=1))
@@ -243,7 +309,8 @@ def main() -> None:
         for key, label in (("direct", "direct, whole step"), ("in-process", "in-process, whole"),
                            ("fmu", "FMUs, whole step"), ("fmu catenary", "FMUs, catenary core"),
                            ("fmu rest", "master + pantograph + FMI"),
-                           ("direct rest", "direct, the rest"), ("fmi_layer", "FMI layer")):
+                           ("direct rest", "direct, the rest"), ("fmi_layer", "FMI layer"),
+                           ("fmi_layer_calls", "FMI layer, by call")):
             print(f"  {label:30} {b[key]:8.1f} -> {a[key]:8.1f} us/step"
                   + (f" ({a[key] / b[key]:.2f}x)" if b[key] > 0 else ""))
 
