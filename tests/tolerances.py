@@ -78,3 +78,29 @@ EIGENVALUE_REL = 1e-7
 # of the force's scale (implicit: 2e-11, its Newton stops at 1e-7 relative, so round-off moves
 # where it stops). 1e-12 per step is far above round-off, far below anything physical.
 PANTOGRAPH_STEP_REL = 1e-12
+
+# A sweep on dask workers that share no files with the client (issue 15) against the local
+# process pool: the same scenario data, line files and FMU bytes, so the same arithmetic; the
+# worker may run other builds of numpy/scipy (its own environment), whose round-off in the
+# solves stays far below this (measured: identical to the last bit with the same wheels).
+CLUSTER_POOL_REL = 1e-9
+CLUSTER_POOL_ABS = 1e-9  # statistics that are zero (contact loss %, uplift of no support)
+
+# SSP archives run in libcosim (issue 14, tests/test_ssp.py). libcosim's fixed-step master holds
+# the inputs over each step, as our jacobi algorithm does, from the same static start (the
+# archive carries it as initial values): the contact-force standard deviations agree within 1 %
+# (measured 1e-5 relative on EN 50318 at 300 km/h over span 2: the same arithmetic, another
+# master). Against `ocl-cosim run` (the predicted-implicit master), the issue's 3 %: met by the
+# held archive on EN 50318 over span 2 (2.5 %, the Jacobi coupling's cost) and by the archive
+# with the catenary's prediction wired (`--coupling predicted`: 0.3 %) in the shorter windows
+# where held inputs cost 3 to 5 % (our own jacobi master as much; docs/fmus.md).
+SSP_JACOBI_STD_REL = 0.01
+SSP_RUN_STD_REL = 0.03
+# libcosim's held inputs and our jacobi master are the same scheme on the same FMUs: over the
+# 0.3 s of the speed-event case the forces agree step by step to round-off amplified by the
+# stiff contact (50 N/mm); 1e-3 N is far below any physical difference. (Over longer runs a
+# dropper that slackens one step apart lets the difference grow to 0.2 N by 0.7 s: there only
+# the standard deviation is compared.)
+SSP_SAME_SCHEME_ABS_N = 1e-3
+# The same archive run twice (copied elsewhere): the same arithmetic, bit for bit in practice.
+SSP_REPEAT_ABS_N = 1e-9
