@@ -40,6 +40,7 @@ wire_velocity, support_uplift, get_state / set_state); the state's u, v, a are m
 
 from __future__ import annotations
 
+import bisect
 import hashlib
 import logging
 import math
@@ -47,12 +48,14 @@ import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
+from . import modal_kernels
 from .dynamics import (BandedCholesky, CatenaryDynamics, CatenaryState, DynamicsError,
                        DynamicsOptions, DynamicSetup, Prediction)
 
@@ -232,6 +235,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         self._mops: dict[float, _ModalOperator] = {}
         self._at_cache: dict[bytes, _At] = {}
         self._el_cache: dict[int, tuple] = {}
+        self._reset_step_caches()
         # the load wire's wave speed, for the reach of one step's compliance (_unit)
         w = self._s.wires[setup.load_wire]
         tension = float(np.median(np.abs(self._axial[w.name].N)))
@@ -511,6 +515,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
                                     load_x=x.copy(), load_f=f.copy())
         self._last = (x, f)
         self._base = None
+        self._fbase = self._rs_last = self._t1 = None
 
     def _next_state(self, st, dt, u1, v1, a1, slack, x1, f1) -> CatenaryState:
         return CatenaryState(time=st.time + dt, u=u1, v=v1, a=a1, slack=slack, load_x=x1,
@@ -540,13 +545,6 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         phi, _ = self._phi_at(x)
         return phi @ self._require().v
 
-    def support_uplift(self) -> np.ndarray:
-        st = self._require()
-        out = self._sup_Phi @ st.u
-        if st.load_x.size and np.any(st.load_f):
-            out = out + self._residual_at(st.load_x)[2] @ st.load_f
-        return out
-
     def dropper_forces(self) -> np.ndarray:
         st = self._require()
         bt = self._bt(st.u)
@@ -554,129 +552,466 @@ class ModalCatenaryDynamics(CatenaryDynamics):
             bt = bt + self._residual_at(st.load_x)[1] @ st.load_f
         return np.where(st.slack, 0.0, self.N0 + self.k_d * bt)
 
-    # --- stepping ------------------------------------------------------------------------------
-    def predict(self, dt: float, x1, f0, x0=None, loaded=None) -> Prediction:
-        """As `CatenaryDynamics.predict`. The state is handled as one (3, m) array [u; v; a]:
-        the predictors, the free end state and the committed state are a few operations on it."""
-        st, x1, f0, x0 = self._step_inputs(dt, x1, f0, x0)
-        op = self.operator(dt)
-        loaded = np.ones(x1.size, bool) if loaded is None else np.asarray(loaded, bool)
-        Hx, Xf, at1, unit = self._base_solve(st, op, x0, x1, f0, loaded)
-        Za, G, H, btZa = unit
-        slack = st.slack
-        if slack.any():
-            Zs, W, BmTs, N0s, kds, BtZs = self._slack_operator(op, slack)
-            u_c = Hx[0] + self.af * (st.u - Hx[0])  # (1 - a_f) u_hat + a_f u
-            c0 = N0s + kds * (BmTs @ u_c)  # the slack droppers' forces at u_c, removed
-            Y = np.empty((Za.shape[0], 1 + Za.shape[1]))
-            Y[:, 0] = Xf[2] + Zs @ c0
-            Y[:, 1:] = Za
-            corr = W @ (BmTs @ Y)
-            Y += Zs @ corr  # Woodbury: the slack droppers' stiffness removed
-            bt_free = self.BmT @ Xf[0]  # all taut, then the slack corrections (B^T Z_s known)
-            Za = Y[:, 1:]
-            Xf = Hx + op.cvec * Y[:, 0]
-            bt_free = bt_free + op.bdt2 * (BtZs @ (c0 + corr[:, 0]))
-            btZa = btZa + op.bdt2 * (BtZs @ corr[:, 1:])
-            phiZa = (at1.phi @ Za) * self._unit(op, at1, loaded)[5]  # loads far apart: 0
-            G, H = op.bdt2 * phiZa + at1.R * loaded, op.gdt * phiZa
-        else:
-            bt_free = self.BmT @ Xf[0]
-        wv = at1.phi @ Xf[:2].T  # (P, 2): heights and velocities of the free end state
-        return Prediction(dt=dt, x1=x1, w_free=at1.static + wv[:, 0], v_free=wv[:, 1], G=G,
-                          H=H, _parts=(st, Xf, None, None, Za, x1, bt_free, btZa))
+    def support_uplift(self) -> np.ndarray:
+        st = self._require()
+        if not (st.load_x.size and any(st.load_f.tolist())):
+            return self._sup_Phi @ st.u
+        if self.use_kernels:
+            return modal_kernels.uplift(self._sup_Phi, st.u, self._uplift_residual(st.load_x),
+                                        st.load_f)
+        return self._sup_Phi @ st.u + self._uplift_residual(st.load_x) @ st.load_f
 
-    def _stacked(self, st) -> np.ndarray:
-        """The state as one (3, m) array (a view when the state was made by commit)."""
-        X = st.u.base
-        if X is not None and X.shape == (3, self.n_dofs) and st.v.base is X and st.a.base is X:
-            return X
-        return np.stack([st.u, st.v, st.a])
+    def _uplift_residual(self, x) -> np.ndarray:
+        """(S, P): the steady arms' residual uplift per unit load at x (the last positions'
+        kept: the step's own, see `_position`)."""
+        hit = self._rs_last
+        key = x.tobytes()
+        if hit is not None and hit[0] == key:
+            return hit[1]
+        e, coef = self._locate(x)
+        rs = self._rs_of(e.tolist(), coef)
+        self._rs_last = (key, rs)
+        return rs
 
-    def _slack_operator(self, op, slack):
-        """(Z_s, (diag(1/w_s) - B_s^T Z_s)^-1, B_s^T, N0_s, k_s, B^T Z_s) of a set of slack droppers,
-        cached per step length: a set usually lasts many steps."""
-        key = slack.tobytes()
-        hit = op.slack_sets.get(key)
+    def _rs_of(self, e: list, coef: np.ndarray) -> np.ndarray:
+        """(S, P): the steady arms' residual uplift per unit load at elements e, Hermite
+        coefficients coef (P, 4); one function for the step and the state's outputs (the same
+        numbers whichever computed them)."""
+        if len(e) == 1:
+            return (coef @ self._rs_element(e[0])).T
+        rs = np.empty((self._sup_Phi.shape[0], len(e)))
+        for p, k in enumerate(e):
+            rs[:, p] = coef[p] @ self._rs_element(k)
+        return rs
+
+    def _rs_element(self, k: int) -> np.ndarray:
+        hit = self._rs_el.get(k)
         if hit is None:
-            idx = np.nonzero(slack)[0]
-            Zs = np.ascontiguousarray(op.Z[:, idx])
-            small = np.diag(1.0 / op.d_slack[idx]) - op.BtZ[np.ix_(idx, idx)]
-            hit = (Zs, np.linalg.inv(small), np.ascontiguousarray(self.BmT[idx]),
-                   self.N0[idx], self.k_d[idx], np.ascontiguousarray(op.BtZ[:, idx]))
-            if len(op.slack_sets) > 64:
-                op.slack_sets.clear()
-            op.slack_sets[key] = hit
+            if len(self._rs_el) > 64:
+                self._rs_el.clear()
+            hit = self._rs_el[k] = np.ascontiguousarray(self._Rs[self._el_cols[k]])
         return hit
+
+    # --- stepping ------------------------------------------------------------------------------
+    # One step is a few numpy calls on preallocated arrays, or three compiled kernels where numba
+    # is installed (modal_kernels.py; docs/fast_catenary.md, "Cost"): the state is one (4, m)
+    # array [u; v; a; scratch], so that the free end state and the committed end state are one
+    # small matrix product each ([u_free; v_free; a_free] = A4 @ [u; v; a; a_free]); what
+    # depends on a load's position is its element's mode-shape rows (a view) and one product
+    # with a small per-element table made once per step length (static height, residual
+    # flexibility, unit-load responses of the droppers); the slack droppers' Woodbury
+    # correction is worked out among the slack droppers (s x s) and applied to the state once,
+    # at the commit. The algorithm is the one before (modal_reference.py;
+    # tests/test_modal_step.py: the same numbers to round-off).
+
+    def _reset_step_caches(self) -> None:
+        self._tables: dict[float, _StepTables] = {}  # per step length (_step_tables)
+        self._tables_by_op: dict[int, _StepTables] = {}
+        self._all_loaded: dict[int, np.ndarray] = {}
+        self._rs_el: dict[int, np.ndarray] = {}
+        self._no_slack = np.zeros(self.k_d.size, bool).tobytes()
+        self._fbase = self._buf = self._rs_last = self._t1 = None
+        # the compiled kernels where numba is installed (modal_kernels.py), else numpy calls
+        self.use_kernels = modal_kernels.AVAILABLE
+        self._no_idx = np.zeros(0, np.int64)
+        self._no_cm = np.zeros((0, 1))
+        self._el_row0 = None  # _step_tables
+
+    def predict(self, dt: float, x1, f0, x0=None, loaded=None) -> Prediction:
+        """As `CatenaryDynamics.predict`."""
+        st = self._state
+        if st is None or not (dt > 0 and math.isfinite(dt)):
+            self._step_inputs(dt, x1, f0, x0)  # raises the checks' own message
+        x1, f0 = _vec(x1), _vec(f0)
+        x0 = self._last[0] if x0 is None else _vec(x0)
+        if x0.shape != x1.shape:
+            x0 = x1
+        tab = self._tables.get(dt)
+        if tab is None:
+            tab = self._step_tables(dt)
+        P = x1.size
+        if loaded is None:
+            loaded = self._all_loaded.get(P)
+            if loaded is None:
+                loaded = self._all_loaded[P] = np.ones(P, bool)
+        else:
+            loaded = np.asarray(loaded, bool)
+        Xf, bt_free, pos, wv = self._free_step(st, tab, x0, x1, f0, loaded)
+        if st.slack.tobytes() == self._no_slack:
+            return Prediction(dt=dt, x1=x1, w_free=pos.static + wv[:, 0], v_free=wv[:, 1],
+                              G=pos.G0, H=pos.H0,
+                              _parts=(st, Xf, pos, None, tab, x1, bt_free, pos.btZa0))
+        # slack droppers (Woodbury, in the space of the s slack droppers): their removed forces
+        # and stiffness give the correction Z_s (zc0 + corr1 f1) of the end acceleration;
+        # zc0 is affine in [u; v; a; a0], corr1 in the unit end loads
+        sl = self._slack_set(tab, st.slack)
+        X4 = self._stacked4(st)
+        if self.use_kernels:
+            w_free, v_free, G, H, bt_free, btZa, Cm = modal_kernels.slack_step(
+                sl.h0, sl.K1, sl.W, self.BmT, sl.idx, tab.cu, X4, Xf, sl.W1, pos.pz, pos.pzl,
+                sl.bBtZs, bt_free, pos.btZa0, pos.phiZa0, pos.near, pos.Rl, pos.static, wv,
+                tab.bdt2, tab.gdt)
+            return Prediction(dt=dt, x1=x1, w_free=w_free, v_free=v_free, G=G, H=H,
+                              _parts=(st, Xf, pos, (sl, Cm), tab, x1, bt_free, btZa))
+        if sl.Q is None:
+            self._slack_set_numpy(tab, sl)
+        X4[3] = Xf[2]
+        zc0 = sl.h0 + sl.Q @ X4.ravel()
+        Cm = np.empty((zc0.size, 1 + P))
+        Cm[:, 0] = zc0
+        np.matmul(sl.W1, pos.pzl[:, sl.idx].T, out=Cm[:, 1:])
+        pzs = pos.pz[:, sl.idx]  # (P, s): phi S^-1 b_s at the loads
+        PC = pzs @ Cm
+        BC = sl.bBtZs @ Cm
+        phiZa = pos.phiZa0 + (PC[:, 1:] if P == 1 else PC[:, 1:] * pos.near)
+        return Prediction(dt=dt, x1=x1, w_free=pos.static + wv[:, 0] + tab.bdt2 * PC[:, 0],
+                          v_free=wv[:, 1] + tab.gdt * PC[:, 0], G=tab.bdt2 * phiZa + pos.Rl,
+                          H=tab.gdt * phiZa,
+                          _parts=(st, Xf, pos, (sl, Cm), tab, x1, bt_free + BC[:, 0],
+                                  pos.btZa0 + BC[:, 1:]))
 
     def commit(self, pred: Prediction, f1, force: bool = False) -> bool:
         """As `CatenaryDynamics.commit` (one slack test instead of two)."""
-        st = pred._parts[0]
+        st, Xf, pos, fix, tab, x1, bt_free, btZa = pred._parts
         if st is not self._state:
             raise DynamicsError("commit() of a prediction made from another state")
-        f1 = np.atleast_1d(np.asarray(f1, float))
-        _, Xf, _, _, Za, x1, bt_free, btZa = pred._parts
-        slack = self.N0 + self.k_d * (bt_free + btZa @ f1) < 0.0
-        if not force and not np.array_equal(slack, st.slack):
+        f1 = _vec(f1)
+        if self.use_kernels:
+            slack, changed = modal_kernels.slack_test(self.N0, self.k_d, bt_free, btZa, f1,
+                                                      st.slack)
+        else:
+            slack = self._slack_test(bt_free, btZa, f1)
+            changed = slack.tobytes() != st.slack.tobytes()
+        if not force and changed:
             self._state = CatenaryState(time=st.time, u=st.u, v=st.v, a=st.a, slack=slack,
                                         load_x=st.load_x, load_f=st.load_f)
             return False
-        X1 = Xf + self.operator(pred.dt).cvec * (Za @ f1)
-        self._state = CatenaryState(time=st.time + pred.dt, u=X1[0], v=X1[1], a=X1[2],
-                                    slack=slack, load_x=x1, load_f=f1)
+        X4 = self._stacked4(st)
+        X1 = np.empty_like(X4)
+        f1e = f1 if pos.all_loaded else f1 * pos.loaded  # the loads that carry an end force
+        if self.use_kernels:
+            sl, Cm = fix if fix is not None else (None, self._no_cm)
+            modal_kernels.commit_step(X4, Xf, pos.phi, tab.op.s_inv_1af, f1e, tab.op.Z,
+                                      self._no_idx if sl is None else sl.idx, Cm, tab.A4, X1)
+            t1 = None
+        else:
+            a1 = X4[3]  # the state's scratch row: [u; v; a; a1] -> A4 -> the end state
+            t1 = f1e @ pos.phis  # (1 - a_f) S^-1 phi^T f1
+            np.add(Xf[2], t1, out=a1)
+            if fix is not None:
+                sl, Cm = fix
+                a1 += sl.Zs @ (Cm[:, 0] + Cm[:, 1:] @ f1)
+            np.matmul(tab.A4, X4, out=X1[:3])
+        u1, v1, a1 = X1[0], X1[1], X1[2]
+        self._state = CatenaryState(time=st.time + pred.dt, u=u1, v=v1, a=a1, slack=slack,
+                                    load_x=x1, load_f=f1)
+        self._buf = (u1, v1, a1, X1)
+        self._t1 = None if t1 is None else (pos, f1.tobytes(), t1)  # next step's start loads
+        self._rs_last = (pos.key, pos.rs)
         self._last = (x1, f1)
         return True
 
+    def refine(self, pred: Prediction, f1) -> bool:
+        """As `CatenaryDynamics.refine`."""
+        st = pred._parts[0]
+        f1 = _vec(f1)
+        if self.use_kernels:
+            slack, changed = modal_kernels.slack_test(self.N0, self.k_d, pred._parts[6],
+                                                      pred._parts[7], f1, st.slack)
+        else:
+            slack = self._slack_test(pred._parts[6], pred._parts[7], f1)
+            changed = slack.tobytes() != st.slack.tobytes()
+        if not changed:
+            return True
+        self._state = CatenaryState(time=st.time, u=st.u, v=st.v, a=st.a, slack=slack,
+                                    load_x=st.load_x, load_f=st.load_f)
+        return False
+
+    def _slack_test(self, bt_free, btZa, f1) -> np.ndarray:
+        """Which droppers a step with end forces f1 leaves slack."""
+        e = btZa @ f1
+        e += bt_free
+        e *= self.k_d
+        e += self.N0
+        return e < 0.0
+
+    def _slack_after(self, pred: Prediction, f1: np.ndarray) -> np.ndarray:
+        return self._slack_test(pred._parts[6], pred._parts[7], f1)
+
     def _end_state(self, pred: Prediction, f1: np.ndarray):
-        _, Xf, _, _, Za, *_ = pred._parts
-        X1 = Xf + self.operator(pred.dt).cvec * (Za @ f1)
+        st, Xf, pos, fix, tab = pred._parts[:5]
+        f1e = f1 if pos.all_loaded else f1 * pos.loaded
+        a1 = Xf[2] + (f1e @ pos.phi) * tab.op.s_inv_1af
+        if fix is not None:
+            sl, Cm = fix
+            a1 = a1 + tab.op.Z[:, sl.idx] @ (Cm[:, 0] + Cm[:, 1:] @ f1)
+        X1 = tab.A4 @ np.vstack([st.u, st.v, st.a, a1])
         return X1[0], X1[1], X1[2], self._slack_after(pred, f1)
 
-    def _base_solve(self, st, op, x0, x1, f0, loaded):
+    def _stacked4(self, st) -> np.ndarray:
+        """The state as one (4, m) array [u; v; a; scratch] (the array itself when the state was
+        made by commit, else a new one)."""
+        b = self._buf
+        if b is not None and b[0] is st.u and b[1] is st.v and b[2] is st.a:
+            return b[3]
+        X4 = np.empty((4, self.n_dofs))
+        X4[0], X4[1], X4[2] = st.u, st.v, st.a
+        self._buf = (st.u, st.v, st.a, X4)
+        return X4
+
+    def _free_step(self, st, tab, x0, x1, f0, loaded):
         """The slack-independent part of a step (cached for the active-set iterations): the
-        predictors Hx = [u_hat; v_hat; 0], the free end state Xf = [u_free; v_free; a0] (all
-        taut, no end load) and the responses to unit end loads (these depend on the positions
-        only: cached with them)."""
-        key = (op.dt, x0.tobytes(), x1.tobytes(), f0.tobytes(), loaded.tobytes())
-        cached = self._base
-        if cached is not None and cached[1] == key and (
-                cached[0] is st or (np.array_equal(cached[0].u, st.u)
-                                    and np.array_equal(cached[0].v, st.v)
-                                    and np.array_equal(cached[0].a, st.a))):
-            return cached[2]
-        X = self._stacked(st)
-        Hx = op.A3 @ X
-        a0 = np.einsum("km,km->m", op.PX, X)
-        if self.af != 0.0 and np.any(f0):
-            a0 += f0 @ self._unit(op, self._at(x0), loaded)[4]
-        Xf = Hx + op.cvec * a0
-        at1 = self._at(x1)
-        out = (Hx, Xf, at1, self._unit(op, at1, loaded)[:4])
-        self._base = (st, key, out)
+        all-taut free end state Xf = [u_free; v_free; a0] (no end load), the droppers'
+        elongations there, the end positions' tables and the loads' heights and velocities
+        there (P, 2)."""
+        key = (tab.dt, x0.tobytes(), x1.tobytes(), f0.tobytes(), loaded.tobytes())
+        cached = self._fbase
+        if cached is not None and cached[1] == key:
+            c = cached[0]
+            if c is st or (c.u is st.u and c.v is st.v and c.a is st.a) or (
+                    np.array_equal(c.u, st.u) and np.array_equal(c.v, st.v)
+                    and np.array_equal(c.a, st.a)):
+                return cached[2]
+        X4 = self._stacked4(st)
+        start = self.af != 0.0 and any(f0.tolist())
+        pos = self._position(tab, x1, loaded)
+        if self.use_kernels:
+            phi0 = self._position(tab, x0, loaded).phi if start else pos.phi
+            Xf = np.empty((3, self.n_dofs))
+            wv = np.empty((x1.size, 2))
+            bt = modal_kernels.free_step(X4, tab.op.PX, tab.A4, f0, phi0, tab.op.s_inv_af,
+                                         x0.size if start else 0, self.BmT, pos.phi, Xf, wv)
+        else:
+            a0 = X4[3]
+            np.einsum("km,km->m", tab.op.PX, X4[:3], out=a0)
+            if start:
+                pos0 = self._position(tab, x0, loaded)
+                t1 = self._t1  # the last commit's (1 - a_f) S^-1 phi^T f1: the same if a_f = 1/2
+                if tab.same_af and t1 is not None and t1[0] is pos0 and pos0.all_loaded and (
+                        t1[1] == f0.tobytes()):
+                    a0 += t1[2]
+                elif tab.same_af:
+                    a0 += f0 @ pos0.phis
+                else:
+                    a0 += f0 @ (pos0.phi * tab.op.s_inv_af)
+            Xf = tab.A4 @ X4
+            bt = self.BmT @ Xf[0]
+            wv = pos.phi @ Xf[:2].T
+        out = (Xf, bt, pos, wv)
+        self._fbase = (st, key, out)
         return out
 
-    def _unit(self, op, at, loaded):
-        """Per step length at load positions: (Za (m, P) end-load accelerations, G, H, the
-        droppers' elongations per unit end load, a_f S^-1 phi (P, m) for the start loads,
-        which loads are near enough to couple within a step (P, P))."""
-        lkey = (op.dt, loaded.tobytes())
-        unit = at.per_dt.get(lkey)
-        if unit is None:
-            Za = np.zeros((self.n_dofs, at.e.size))
-            Za[:, loaded] = op.s_inv_1af[:, None] * at.phi[loaded].T
-            phiZa = at.phi @ Za
-            cols = self._el_cols[at.e]  # B^T of the unit responses from the per-DOF table
-            btZa = (np.matmul(at.coef[:, None, :], op.bt_unit[cols])[:, 0, :].T
-                    + at.Rb) * loaded
-            # One step's compliance between loads far apart is zero: in the full model S^-1
-            # decays along the wire over l = c sqrt(c_k / c_m) (7 cm at 1 ms), so loads more
-            # than STEP_REACH l (and one element) apart do not couple within a step; the
-            # truncated modal sum leaves ~1e-10 m/N there, a spurious coupling that the
-            # contact solve's brackets do not tolerate.
-            reach = STEP_REACH * op.reach_per_c * self._wave_speed + 1.0
-            near = np.abs(at.x[:, None] - at.x[None, :]) <= reach
-            phiZa = phiZa * near
-            unit = (Za, op.bdt2 * phiZa + at.R * loaded, op.gdt * phiZa, btZa,
-                    at.phi * op.s_inv_af, near)
-            at.per_dt[lkey] = unit
-        return unit
+    def _step_tables(self, dt: float) -> "_StepTables":
+        op = self.operator(dt)
+        if self._el_row0 is None:
+            # each contact-wire element's mode-shape rows: a view of _P_cw where its four DOFs
+            # are consecutive there (all but the line's ends), else a copy (_element_rows)
+            first = self._el_cols[:, 0]
+            self._el_row0 = np.where(
+                np.all(self._el_cols == first[:, None] + np.arange(4), axis=1), first,
+                -1).tolist()
+        tab = self._tables_by_op.get(id(op))
+        if tab is None or tab.op is not op:
+            af, b, g = self.af, self.nb, self.gamma
+            # per element (E, 4, K): static heights q, R_e^T, T = E (1 - a_f) S^-1 E^T, the
+            # droppers' elongations per unit end load with their residual part, phi S^-1 b_d
+            cols = self._el_cols
+            T = np.empty((cols.shape[0], 4, 4))
+            for e0 in range(0, cols.shape[0], 256):  # (256, 4, m) at a time: long lines
+                P_el = self._P_cw[cols[e0:e0 + 256]]
+                T[e0:e0 + 256] = np.einsum("eam,ebm->eab", P_el * op.s_inv_1af, P_el)
+            small = np.concatenate([
+                self.setup.q[self._cw_full][:, :, None],
+                np.transpose(self._R_el, (0, 2, 1)), T,
+                op.bt_unit[cols] + self._Rb[cols],
+                (self._P_cw @ op.Z)[cols]], axis=2)
+            tab = _StepTables(
+                op=op, dt=op.dt,
+                A4=np.array([[1.0, dt, dt * dt * (0.5 - b), b * dt * dt],
+                             [0.0, 1.0, dt * (1 - g), g * dt], [0.0, 0.0, 0.0, 1.0]]),
+                cu=np.array([1.0, (1 - af) * dt, (1 - af) * dt * dt * (0.5 - b)]),
+                bdt2=op.bdt2, gdt=op.gdt, one_af=1.0 - af, same_af=af == 1.0 - af,
+                reach=STEP_REACH * op.reach_per_c * self._wave_speed + 1.0,
+                small=np.ascontiguousarray(small), positions={}, slack_sets={})
+            self._tables_by_op[id(op)] = tab
+        self._tables[dt] = tab
+        return tab
+
+    def _element_rows(self, k: int) -> np.ndarray:
+        """(4, m): the mode shapes at contact-wire element k's DOFs."""
+        j = self._el_row0[k]
+        if j >= 0:
+            return self._P_cw[j:j + 4]
+        return self._P_cw[self._el_cols[k]]
+
+    def _position(self, tab, x, loaded) -> "_Position":
+        """Everything a step needs at load positions x, cached for the last few positions."""
+        key, lkey = x.tobytes(), loaded.tobytes()
+        hit = tab.positions.get((key, lkey, self.use_kernels))
+        if hit is not None:
+            return hit
+        P, D = x.size, self.k_d.size
+        all_loaded = lkey == b"\x01" * P
+        if P == 1:
+            k, c = self._hermite(float(x[0]))
+            e, coef = [k], np.array([c])
+            phi = coef @ self._element_rows(k)
+            sm = coef @ tab.small[k]
+        else:
+            e, coef = self._locate_uncached(x)
+            e = e.tolist()
+            phi = np.empty((P, self.n_dofs))
+            sm = np.empty((P, tab.small.shape[2]))
+            for p, k in enumerate(e):
+                np.dot(coef[p], self._element_rows(k), out=phi[p])
+                np.dot(coef[p], tab.small[k], out=sm[p])
+        phis = None if self.use_kernels else phi * tab.op.s_inv_1af
+        if P == 1:
+            # R = c R_e c and phi (1 - a_f) S^-1 phi^T from the R and T blocks
+            q, r0, r1, r2, r3, t0, t1, t2, t3 = sm[0, :9].tolist()
+            c0, c1, c2, c3 = c
+            R = (c0 * r0 + c1 * r1 + c2 * r2 + c3 * r3) if all_loaded else 0.0
+            t = (c0 * t0 + c1 * t1 + c2 * t2 + c3 * t3) if all_loaded else 0.0
+            Rl, phiZa0, G0, H0 = np.array([[[R]], [[t]], [[tab.bdt2 * t + R]], [[tab.gdt * t]]])
+            near = _NEAR_1
+            static = np.array([q])
+        else:
+            # sm[q, R or T block] @ c_p: R[p, q] = c_p R_e c_q and phi_p (1 - a_f) S^-1 phi_q
+            # for loads in one element (the residual flexibility is local: see _at)
+            RT = sm[:, 1:9].reshape(P, 2, 4) @ coef.T  # (q, 2, p)
+            ea = np.asarray(e)
+            same = ea[:, None] == ea[None, :]
+            near = np.abs(x[:, None] - x[None, :]) <= tab.reach
+            R = RT[:, 0, :].T * same
+            phiZa0 = RT[:, 1, :].T * same
+            for p, q in zip(*np.nonzero(near & ~same)):  # near loads in different elements
+                phiZa0[p, q] = phi[p] @ (phi[q] * tab.op.s_inv_1af)
+            phiZa0 = phiZa0 * (near & loaded[None, :])
+            Rl = R * loaded
+            G0 = tab.bdt2 * phiZa0 + Rl
+            H0 = tab.gdt * phiZa0
+            static = sm[:, 0].copy()
+        bt = sm[:, 9:9 + D].T
+        pz = sm[:, 9 + D:9 + 2 * D]
+        if all_loaded:
+            btZa0, pzl = bt, pz
+        else:
+            btZa0, pzl = bt * loaded, pz * loaded[:, None]
+        pos = _Position(phi, phis, static, Rl, phiZa0, near, G0, H0, btZa0, pz, pzl,
+                        self._rs_of(e, coef), key, all_loaded, loaded.copy())
+        if len(tab.positions) > 8:
+            tab.positions.clear()
+        tab.positions[(key, lkey, self.use_kernels)] = pos
+        return pos
+
+    def _hermite(self, xp: float):
+        """(element, cubic Hermite coefficients) of one position on the load wire: the same
+        numbers as `_locate_uncached`."""
+        lo, hi = self._xl[0], self._xl[-1]
+        if not (lo - 1e-9 <= xp <= hi + 1e-9):
+            raise DynamicsError(f"position x = {xp!r} m is off the line [{lo:g}, {hi:g}] m")
+        k = min(max(bisect.bisect_right(self._xl, xp) - 1, 0), len(self._xl) - 2)
+        xa, xb = self._xl[k], self._xl[k + 1]
+        xi = (xp - xa) / (xb - xa)
+        x2, x3, L = xi * xi, xi * xi * xi, self._cw_L0l[k]
+        return k, (1 - 3 * x2 + 2 * x3, L * (xi - 2 * x2 + x3), 3 * x2 - 2 * x3, L * (x3 - x2))
+
+    def _slack_set(self, tab, slack) -> "_SlackSet":
+        """The Woodbury operators of a set of slack droppers, cached per step length: a set
+        usually lasts many steps. zc0 = c0 + W (b_s^T a0 + b_s^T Z_s c0) with the removed
+        forces c0 = N0_s + k_s b_s^T u_c, u_c = cu . [u; v; a]: zc0 = h0 + K1 b_s^T u_c +
+        W b_s^T a0."""
+        key = slack.tobytes()
+        hit = tab.slack_sets.get(key)
+        if hit is None:
+            op = tab.op
+            idx = np.nonzero(slack)[0]
+            BtZss = op.BtZ[np.ix_(idx, idx)]
+            W = np.linalg.inv(np.diag(1.0 / op.d_slack[idx]) - BtZss)
+            IWB = np.eye(idx.size) + W @ BtZss
+            hit = _SlackSet(idx=idx, W=W, K1=IWB * self.k_d[idx], h0=IWB @ self.N0[idx],
+                            W1=tab.one_af * W,
+                            bBtZs=np.ascontiguousarray(tab.bdt2 * op.BtZ[:, idx]), Q=None,
+                            Zs=None)
+            if len(tab.slack_sets) > 64:
+                tab.slack_sets.clear()
+            tab.slack_sets[key] = hit
+        return hit
+
+    def _slack_set_numpy(self, tab, sl) -> None:
+        """The numpy step's operators of a slack set: zc0 = h0 + Q [u; v; a; a0], Q (s, 4 m),
+        and Z_s."""
+        m = self.n_dofs
+        BmTs = self.BmT[sl.idx]
+        K1B = sl.K1 @ BmTs
+        Q = np.empty((sl.idx.size, 4 * m))
+        for j in range(3):
+            Q[:, j * m:(j + 1) * m] = K1B * tab.cu[j]
+        Q[:, 3 * m:] = sl.W @ BmTs
+        sl.Q, sl.Zs = Q, np.ascontiguousarray(tab.op.Z[:, sl.idx])
+
+
+_NEAR_1 = np.ones((1, 1), bool)  # one load: near itself
+_NEAR_1.setflags(write=False)
+
+
+def _vec(a) -> np.ndarray:
+    """a as a 1-D float array (itself when it is one)."""
+    if type(a) is np.ndarray and a.ndim == 1 and a.dtype == np.float64:
+        return a
+    return np.atleast_1d(np.asarray(a, float))
+
+
+@dataclass
+class _StepTables:
+    """Per step length, for the fast step: [u_free; v_free; a] = A4 @ [u; v; a; a_free]; the
+    droppers' u_c = cu . [u; v; a]; the per-element table `small` (E, 4, 9 + 2 D): static
+    heights, R_e^T, E (1 - a_f) S^-1 E^T, the droppers' elongations per unit end load and
+    phi S^-1 b_d at the element's DOFs; positions and slack sets met so far."""
+
+    op: _ModalOperator
+    dt: float
+    A4: np.ndarray
+    cu: np.ndarray
+    bdt2: float
+    gdt: float
+    one_af: float
+    same_af: bool  # a_f = 1 - a_f: the start loads' a_f S^-1 is the end loads' (1 - a_f) S^-1
+    reach: float  # loads farther apart than this do not couple within one step (see _unit)
+    small: np.ndarray
+    positions: dict
+    slack_sets: dict
+
+
+class _Position(NamedTuple):
+    """At the loads' positions, for one step length (`_position`)."""
+
+    phi: np.ndarray  # (P, m) mode shapes
+    phis: np.ndarray | None  # (P, m) (1 - a_f) S^-1 phi (the numpy step's)
+    static: np.ndarray  # (P,) static heights
+    Rl: np.ndarray  # (P, P) residual flexibility among the loads, end-loaded columns
+    phiZa0: np.ndarray  # (P, P) phi (1 - a_f) S^-1 phi^T, near and end-loaded pairs
+    near: np.ndarray  # (P, P) loads near enough to couple within a step
+    G0: np.ndarray  # all-taut compliance and its velocity counterpart
+    H0: np.ndarray
+    btZa0: np.ndarray  # (D, P) dropper elongations per unit end load (all taut)
+    pz: np.ndarray  # (P, D) phi S^-1 b_d
+    pzl: np.ndarray  # the same, zero for loads that carry no end force
+    rs: np.ndarray  # (S, P) the steady arms' residual uplift per unit load
+    key: bytes  # the positions' bytes
+    all_loaded: bool
+    loaded: np.ndarray
+
+
+@dataclass
+class _SlackSet:
+    """The Woodbury operators of one set of slack droppers s, for one step length."""
+
+    idx: np.ndarray
+    W: np.ndarray  # (diag(1 / w_s) - b_s^T S^-1 b_s)^-1
+    K1: np.ndarray  # (I + W b_s^T S^-1 b_s) diag(k_s)
+    h0: np.ndarray  # (I + W b_s^T S^-1 b_s) N0_s
+    W1: np.ndarray  # (1 - a_f) W
+    bBtZs: np.ndarray  # (D, s) beta dt^2 b^T S^-1 b_s
+    Q: np.ndarray | None  # the numpy step's (s, 4 m): zc0 = h0 + Q [u; v; a; a0]
+    Zs: np.ndarray | None  # the numpy step's S^-1 b_s (m, s)

@@ -41,6 +41,15 @@ BENCHMARK_DROPPER_ABS_M = 1e-2
 # (x 30-570 m), mean +0.02 N; seed-base 330 km/h: +0.99 %; at 0.5 ms the seed case is +0.5 %:
 # the rest is the vendor's own integrator.
 VENDOR_MIN_STD_REL = 0.01
+# The seed-base 330 km/h case runs at 0.5 ms: the C FMU takes no wire rate, so its wire is held
+# over each macro step, a first-order coupling error (our pantograph gets the wire ramped).
+# Measured std against our pantograph: +0.99 % at 1 ms, +0.46 % at 0.5 ms (halves with the
+# step); extrapolated to h -> 0 both give 38.49-38.51 N (-0.07 %). Neither the algorithm (our
+# FMU: predicted-explicit 38.4455 N, predicted-implicit 38.4463 N) nor the C's 0.1 ms sub-steps
+# (0.01 ms: -0.1 %) account for it. At 1 ms the test could not hold with margin. The same hold
+# moves the mean over the first (half) span: +1.5 N at 1 ms, +0.82 N at 0.5 ms, from the same
+# static start (119.5573 N for both): a response difference, not a start-up transient.
+VENDOR_MIN_SEED_STEP_S = 5e-4
 VENDOR_MIN_MEAN_ABS_N = 1.0
 # The static start: the mean force over the first span within 1 N of our pantograph's (no
 # start-up transient after the settling), and the settled static force equal to ours.
@@ -58,6 +67,13 @@ MODAL_ALL_MODES_ABS_M = 1e-9
 FAST_STD_REL = 1e-2
 FAST_FORCE_ABS_N = 1.0
 FAST_UPLIFT_ABS_MM = 1.0
+
+# The modal core's fast step against the step it replaced (modal_reference.py): the same
+# algorithm with its operations grouped and ordered differently, so the two differ by round-off
+# only (measured ~1e-14 m on heights of metres, ~1e-11 N on dropper forces of ~100 N); what
+# issue 12 asks of the rewrite: 1e-12 m on heights, 1e-9 N on forces.
+MODAL_STEP_HEIGHT_ABS_M = 1e-12
+MODAL_STEP_FORCE_ABS_N = 1e-9
 
 # The static start with the residual flexibility: the kept modes plus the static correction of
 # the loads reproduce K^-1 F at the load point; what is left is the residual block's round-off
@@ -104,3 +120,19 @@ SSP_RUN_STD_REL = 0.03
 SSP_SAME_SCHEME_ABS_N = 1e-3
 # The same archive run twice (copied elsewhere): the same arithmetic, bit for bit in practice.
 SSP_REPEAT_ABS_N = 1e-9
+
+# The contact wire between two droppers as form-found (line.contact_wire_shape = "sagging"): a
+# tensioned beam sags less than the string's w d^2 / (8 T), by its bending boundary layers of
+# length sqrt(EI / T) ~ 0.1 m at both droppers: measured 0.88-0.98 of it on the 4-12 m dropper
+# intervals of seed-base and en50318-2002 (0.25 m elements). The window tells the wire's own sag
+# from none (0) and from a doubled weight (2).
+SAG_BETWEEN_DROPPERS_OF_STRING = (0.85, 1.0)
+
+# "straight": no weight between droppers; what is left is the bending stiffness rounding the
+# kinks of a pre-sagged wire at the droppers (0.12 mm on seed-base, 0 on the level en50318-2002),
+# against 3-5 mm of sag as form-found.
+STRAIGHT_CONTACT_WIRE_ABS_M = 2e-4
+
+# The weight moved to the droppers is the same weight: the form-found lengths differ by the sag's
+# stretch (2.6e-7 relative on seed-base).
+MOVED_WEIGHT_REL = 1e-5
