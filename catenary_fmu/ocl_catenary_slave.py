@@ -25,7 +25,6 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import importlib.util
-import json
 import math
 import sys
 from pathlib import Path
@@ -60,20 +59,6 @@ CONFIG_KEYS = {"line": "line", "presag_per_mille": "presag_per_mille",
                "contact_wire_shape": "contact_wire_shape"}
 
 
-def _build_counts(resources: str | None) -> tuple[int, int]:
-    """(K slots, S support channels) fixed when the FMU was built (resources/ocl_build.json);
-    the defaults only when the script runs outside an FMU."""
-    if resources is None:
-        return DEFAULT_SLOTS, DEFAULT_SUPPORTS
-    path = Path(resources) / kit.BUILD_RECORD
-    try:
-        record = json.loads(path.read_text())
-        return int(record["slots"]), int(record["supports"])
-    except (OSError, ValueError, KeyError) as exc:
-        raise RuntimeError(f"{path}: cannot read the slot and support counts of this FMU "
-                           f"({exc}); rebuild it with `ocl-cosim build-fmus`") from None
-
-
 class Catenary(kit.Slave):
     author = "ocl-cosim"
     description = ("Overhead contact line (catenary) FE model with pre-sag form-finding; K "
@@ -87,7 +72,9 @@ class Catenary(kit.Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self._core = kit.bundled_core(self.resources, CORE).core
-        K, S = self.n_slots, self.n_channels = _build_counts(self.resources)
+        K, S = self.n_slots, self.n_channels = kit.build_counts(
+            self.resources, {"slots": DEFAULT_SLOTS, "supports": DEFAULT_SUPPORTS},
+            "slot and support counts")
         self._params = {"line": "en50318-2002", "presag_from_line": True,
                         "presag_per_mille": 0.0, "contact_wire_tension": 0.0,
                         "messenger_wire_tension": 0.0, "element_length": 1.0,

@@ -22,7 +22,6 @@ A step must be a whole number of `time_step`s; the clock is counted in ticks fro
 from __future__ import annotations
 
 import importlib.util
-import json
 import math
 import sys
 from pathlib import Path
@@ -51,19 +50,6 @@ if "kinematics" not in globals():
 Real, Integer = kit.Real, kit.Integer
 
 
-def _build_counts(resources: str | None) -> tuple[int, int]:
-    """(K pantographs, E speed-event slots) fixed when the FMU was built."""
-    if resources is None:
-        return DEFAULT_SLOTS, DEFAULT_EVENTS
-    path = Path(resources) / kit.BUILD_RECORD
-    try:
-        record = json.loads(path.read_text())
-        return int(record["slots"]), int(record["events"])
-    except (OSError, ValueError, KeyError) as exc:
-        raise RuntimeError(f"{path}: cannot read the pantograph and event counts of this FMU "
-                           f"({exc}); rebuild it with `ocl-cosim build-fmus`") from None
-
-
 class Train(kit.Slave):
     author = "ocl-cosim"
     description = ("Train kinematics: positions and speed of K pantographs from the start "
@@ -73,7 +59,9 @@ class Train(kit.Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        K, E = self.n_slots, self.n_event_slots = _build_counts(self.resources)
+        K, E = self.n_slots, self.n_event_slots = kit.build_counts(
+            self.resources, {"slots": DEFAULT_SLOTS, "events": DEFAULT_EVENTS},
+            "pantograph and event counts")
         self._params = {"start_x": 0.0, "start_speed": 0.0, "time_step": 0.001, "n_events": 0}
         for j in range(E):
             self._params.update({f"event_{j + 1}.time": 0.0, f"event_{j + 1}.speed": 0.0,

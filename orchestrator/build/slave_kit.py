@@ -105,6 +105,21 @@ def bundled_core(resources: str | None, name: str):
     return sys.modules[name]
 
 
+def build_counts(resources: str | None, defaults: dict[str, int], what: str) -> tuple[int, ...]:
+    """The counts fixed when the FMU was built (resources/ocl_build.json), in the order of
+    `defaults` (record key -> the value used when the script runs outside an FMU); `what` names
+    them in the message of an FMU whose record cannot be read."""
+    if resources is None:
+        return tuple(defaults.values())
+    path = Path(resources) / BUILD_RECORD
+    try:
+        record = json.loads(path.read_text())
+        return tuple(int(record[key]) for key in defaults)
+    except (OSError, ValueError, KeyError) as exc:
+        raise RuntimeError(f"{path}: cannot read the {what} of this FMU ({exc}); rebuild it with "
+                           "`ocl-cosim build-fmus`") from None
+
+
 def _build_id(folder: Path) -> str | None:
     try:
         return json.loads((folder / BUILD_RECORD).read_text())["digest"]
