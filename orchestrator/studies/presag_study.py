@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -34,7 +33,7 @@ import numpy as np
 
 from .seed_measures import (DIFFERS, HOLDS, UNDECIDED, Tables, earliest, judge, load_measures,
                             optimum)
-from .sweep import Sweep, run_sweep
+from .sweep import Sweep, run_sweep, toml_value
 
 log = logging.getLogger(__name__)
 
@@ -89,14 +88,6 @@ def quick_plan() -> Plan:
                 pantographs=QUICK["pantographs"], variants=QUICK["variants"])
 
 
-def _toml(value) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, str):
-        return json.dumps(value)
-    return repr(value)
-
-
 def case_scenario(out: Path, pantograph: str, variant: str, cls: str) -> Path:
     """The base scenario of one case (the class's shipped scenario with the pantograph and the
     variant's line), written under out/bases (its sources say where each value comes from)."""
@@ -111,10 +102,10 @@ def case_scenario(out: Path, pantograph: str, variant: str, cls: str) -> Path:
     if sections:
         lf = bases / f"line-{cls}-{variant}.toml"
         text = [f"# {what} (ocl-cosim pre-sag study variant {variant!r})", "[line]",
-                f"extends = {_toml(line.pop('preset'))}"]
+                f"extends = {toml_value(line.pop('preset'))}"]
         for sec, kv in sections.items():
             text.append(f"[{sec}]")
-            text += [f"{k} = {_toml(v)}" for k, v in kv.items()]
+            text += [f"{k} = {toml_value(v)}" for k, v in kv.items()]
         text += ["[sources]"] + [f'"{sec}.{k}" = "chosen: the study variant {variant}: {what}"'
                                  for sec, kv in sections.items() for k in kv]
         lf.write_text("\n".join(text) + "\n", encoding="utf-8")
@@ -131,13 +122,13 @@ def case_scenario(out: Path, pantograph: str, variant: str, cls: str) -> Path:
         sources["line.file"] = f"chosen: the study variant {variant}: {what}"
         sources.pop("line.preset", None)
     name = f"seed-{cls}-{pantograph}-{variant}"
-    lines = ["[scenario]", f"name = {_toml(name)}", "", "[line]"]
-    lines += [f"{k} = {_toml(v)}" for k, v in line.items()]
+    lines = ["[scenario]", f"name = {toml_value(name)}", "", "[line]"]
+    lines += [f"{k} = {toml_value(v)}" for k, v in line.items()]
     for p in pan:
-        lines += ["", "[[pantograph]]"] + [f"{k} = {_toml(v)}" for k, v in p.items()]
+        lines += ["", "[[pantograph]]"] + [f"{k} = {toml_value(v)}" for k, v in p.items()]
     for sec in ("run", "evaluation"):
-        lines += ["", f"[{sec}]"] + [f"{k} = {_toml(v)}" for k, v in data[sec].items()]
-    lines += ["", "[sources]"] + [f"{_toml(k)} = {_toml(v)}" for k, v in sources.items()]
+        lines += ["", f"[{sec}]"] + [f"{k} = {toml_value(v)}" for k, v in data[sec].items()]
+    lines += ["", "[sources]"] + [f"{toml_value(k)} = {toml_value(v)}" for k, v in sources.items()]
     path = bases / f"{name}.toml"
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path

@@ -218,7 +218,7 @@ def judge(tables: dict[str, Tables], measures: dict | None = None) -> list[dict]
         elif rule == "optimum-trend":
             for c in classes:
                 t = tables[c]
-                opt = {v: _optimum(J, c, v) for v in t.speeds}
+                opt = {v: optimum(t, v, J.conf) for v in t.speeds}
                 lo_v = speeds_in(f["low_speeds"][c], t.speeds)
                 hi_v = speeds_in(f["high_speeds"][c], t.speeds)
                 if not lo_v or not hi_v:
@@ -240,16 +240,12 @@ def judge(tables: dict[str, Tables], measures: dict | None = None) -> list[dict]
 def optimum(t: Tables, speed: float, confidence: float = 0.95) -> tuple[float, float, float]:
     """(p*, lowest, highest pre-sag of the band of grid pre-sags not established worse than p*
     (paired)) at one speed: the optimum of Fig. 9 with its band."""
-    return _optimum(_Judge({"x": t}, {"thresholds": {"insensitive_below": 0.0,
-                                                    "sensitive_above": 0.0},
-                                      "grid": {"confidence": confidence}}), "x", speed)
-
-
-def _optimum(J: _Judge, c: str, v: float) -> tuple[float, float, float]:
-    t = J.t[c]
-    i = t.i(v)
-    best = t.presags[int(np.argmin(t.std[i]))]
-    band = [p for p in t.presags if p == best or J.lower(c, v, best, p)[0] != HOLDS]
+    best = t.presags[int(np.argmin(t.std[t.i(speed)]))]
+    band = []
+    for p in t.presags:
+        D, h = paired(t, speed, best, p, confidence)
+        if p == best or not D + h < 0:  # best not established lower than p
+            band.append(p)
     return best, min(band), max(band)
 
 
