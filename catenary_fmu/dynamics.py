@@ -54,12 +54,18 @@ class DynamicsOptions:
     time_step_s: float = 1e-3  # integration step; longer steps are split into equal sub-steps
     rho_inf: float = 1.0  # generalised-alpha spectral radius at infinite frequency, in [0, 1]
     max_active_set_iterations: int = 8
+    # memory for the precomputed responses S^-1 e_j to unit loads at the load wire's DOFs (one
+    # column of the reduced size per DOF); above it (long lines) each step solves for its loads
+    load_response_budget_mb: float = 512.0
 
     def __post_init__(self):
         if not (self.time_step_s > 0 and math.isfinite(self.time_step_s)):
             raise DynamicsError(f"time_step_s: expected a positive time, got {self.time_step_s!r}")
         if not 0.0 <= self.rho_inf <= 1.0:
             raise DynamicsError(f"rho_inf: expected a value in [0, 1], got {self.rho_inf!r}")
+        if not self.load_response_budget_mb >= 0:
+            raise DynamicsError("load_response_budget_mb: expected a size >= 0 in MB, got "
+                                f"{self.load_response_budget_mb!r}")
 
 
 @dataclass(frozen=True)
@@ -154,6 +160,11 @@ class _Operator:
     Z: np.ndarray  # S^-1 B, (n, D)
     BtZ: np.ndarray  # B^T S^-1 B, (D, D)
     d_slack: np.ndarray  # (1 - a_f) beta dt^2 k_d: the Woodbury weights
+    c_m: float  # S = c_m M + c_k K
+    c_k: float
+    # S^-1 e_j for the load wire's reduced DOFs j (columns in the order of _cw_cols), or None
+    # when they exceed the memory budget (then each step solves for its unit loads)
+    W: np.ndarray | None = None
 
 
 class CatenaryDynamics:
@@ -209,6 +220,11 @@ class CatenaryDynamics:
         self._cw_full = cw_z
         self._cw_red = self._red[cw_z]
         self._support_red = self._red[np.asarray(setup.support_dofs, int)]
+        # the load wire's free DOFs, and for each element DOF its column among them (-1: fixed)
+        self._cw_dofs = np.unique(self._cw_red[self._cw_red >= 0])
+        self._cw_col = np.full(self._cw_red.shape, -1)
+        free_cw = self._cw_red >= 0
+        self._cw_col[free_cw] = np.searchsorted(self._cw_dofs, self._cw_red[free_cw])
         self._located: dict[bytes, tuple] = {}
         self._base = None
         self._xl = self._x.tolist()
@@ -239,8 +255,16 @@ class CatenaryDynamics:
             c_k = (1 - self.af) * (self.gamma * dt * self.beta + self.nb * dt * dt)
             lu = BandedCholesky(c_m * self.M + c_k * self.K)
             Z = lu.solve(self.B.toarray()) if self.B.shape[1] else np.zeros((self.n_dofs, 0))
+            W = None
+            cols = self._cw_dofs
+            if cols.size and (self.n_dofs * cols.size * 8 / 2**20
+                              <= self.options.load_response_budget_mb):
+                E = np.zeros((self.n_dofs, cols.size), order="F")
+                E[cols, np.arange(cols.size)] = 1.0
+                W = np.asfortranarray(lu.solve(E))
             op = _Operator(dt=dt, lu=lu, Z=Z, BtZ=self.Bt @ Z,
-                           d_slack=(1 - self.af) * self.nb * dt * dt * self.k_d)
+                           d_slack=(1 - self.af) * self.nb * dt * dt * self.k_d,
+                           c_m=c_m, c_k=c_k, W=W)
             self._ops[key] = op
         return op
 
@@ -441,13 +465,35 @@ class CatenaryDynamics:
         v_hat = v + dt * (1 - g) * a
         u_c = (1 - af) * u_hat + af * u
         v_c = (1 - af) * v_hat + af * v
-        cols = np.empty((self.n_dofs, 1 + int(loaded.sum())), order="F")
-        cols[:, 0] = (af * self.load_vector(x0, f0)
-                      - self.M @ (am * a + self.alpha * v_c)
-                      - self.K @ (u_c + self.beta * v_c))
-        for k, xk in enumerate(x1[loaded]):
-            cols[:, k + 1] = self.load_vector([xk], [1.0 - af])
-        out = (u_hat, v_hat, u_c, op.lu.solve(cols))
+        # S^-1 [af F - M x_m - K y_k] with one sparse product: M = (S - c_k K) / c_m, so it is
+        # S^-1 [af F + K (c_k x_m / c_m - y_k)] - x_m / c_m
+        x_m = am * a + self.alpha * v_c
+        rhs = self.K @ ((op.c_k / op.c_m) * x_m - (u_c + self.beta * v_c))
+        if x0.size:
+            e, coef = self._locate(x0)
+            idx = self._cw_red[e]
+            keep = idx >= 0
+            np.add.at(rhs, idx[keep], (coef * (af * f0)[:, None])[keep])
+        n_l = int(loaded.sum())
+        if op.W is None:
+            cols = np.empty((self.n_dofs, 1 + n_l), order="F")
+            cols[:, 0] = rhs
+            for k, xk in enumerate(x1[loaded]):
+                cols[:, k + 1] = self.load_vector([xk], [1.0 - af])
+            Y = op.lu.solve(cols)
+        else:  # the unit loads' responses from the precomputed S^-1 e_j: one solve, not 1 + P
+            Y = np.empty((self.n_dofs, 1 + n_l), order="F")
+            Y[:, 0] = op.lu.solve(rhs)
+            e, coef = self._locate(x1[loaded])
+            jj = self._cw_col[e]
+            for k in range(n_l):
+                col = Y[:, k + 1]
+                col[:] = 0.0
+                for j, c in zip(jj[k].tolist(), coef[k].tolist()):
+                    if j >= 0:
+                        col += ((1.0 - af) * c) * op.W[:, j]
+        Y[:, 0] -= x_m / op.c_m
+        out = (u_hat, v_hat, u_c, Y)
         # keyed by the state (identity, or equal motion after a rollback: a master's trial steps
         # of one step from a restored state then cost no new solve)
         self._base = (st, key, out)

@@ -167,3 +167,36 @@ def test_predict_is_the_affine_response_of_step(en50318):
     b.step(1e-3, [30.0], [30.08], [120.0], [150.0])
     assert a.wire_height([30.08])[0] == pytest.approx(w_pred[0], abs=1e-12)
     np.testing.assert_allclose(a.get_state().u, b.get_state().u, rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("budget_mb", [0.0, 512.0])
+def test_a_step_satisfies_the_generalised_alpha_balance(en50318, budget_mb):
+    """One step, from a moving state with two loads, against the generalised-alpha equations as
+    written (Chung & Hulbert 1993): (1-a_m) M a1 + a_m M a0 + C [(1-a_f) v1 + a_f v0] +
+    K [(1-a_f) u1 + a_f u0] = (1-a_f) F1 + a_f F0 with Newmark's u1, v1. The step itself uses
+    one sparse product (M written through S) and, within the memory budget, the precomputed
+    responses to unit loads instead of a solve per load: both paths must satisfy it."""
+    dyn = CatenaryDynamics.from_statics(en50318, DynamicsOptions(rho_inf=0.8,
+                                                                 load_response_budget_mb=budget_mb))
+    assert (dyn.operator(1e-3).W is None) == (budget_mb == 0.0)
+    x = np.array([30.0, 95.5])
+    dyn.initialize(x, [110.0, 100.0])
+    for i in range(30):
+        dyn.step(1e-3, x + i * 0.08, x + (i + 1) * 0.08, [110.0 + i, 100.0], [111.0 + i, 99.0])
+    s0 = dyn.get_state()
+    assert not s0.slack.any()
+    x0, x1 = x + 2.4, x + 2.48
+    f0, f1 = np.array([140.0, 99.0]), np.array([150.0, 80.0])
+    dyn.step(1e-3, x0, x1, f0, f1)
+    s1 = dyn.get_state()
+    am, af, g, b, dt = dyn.am, dyn.af, dyn.gamma, dyn.nb, 1e-3
+    np.testing.assert_allclose(s1.u, s0.u + dt * s0.v + dt * dt * ((0.5 - b) * s0.a + b * s1.a),
+                               rtol=0, atol=1e-15)
+    np.testing.assert_allclose(s1.v, s0.v + dt * ((1 - g) * s0.a + g * s1.a), rtol=0, atol=1e-14)
+    M, K = dyn.M, dyn.K
+    C = dyn.alpha * M + dyn.beta * K
+    lhs = (M @ ((1 - am) * s1.a + am * s0.a) + C @ ((1 - af) * s1.v + af * s0.v)
+           + K @ ((1 - af) * s1.u + af * s0.u))
+    rhs = (1 - af) * dyn.load_vector(x1, f1) + af * dyn.load_vector(x0, f0)
+    scale = np.abs(M @ s1.a).max() + np.abs(K @ s1.u).max()
+    assert np.abs(lhs - rhs).max() < 1e-9 * scale

@@ -66,9 +66,14 @@ class Plan:
     measures: dict = field(default_factory=load_measures, compare=False)
 
     def cases(self) -> list[tuple[str, str, str]]:
-        out = [(p, "reference", c) for p in self.pantographs for c in self.classes]
-        out += [(self.variant_pantograph, v, c) for v in self.variants if v != "reference"
-                for c in self.classes]
+        """(pantograph, variant, class), the base class first (every pantograph, then every
+        variant), then the other classes: a study stopped part-way has judged cases across
+        pantographs and variants rather than one pantograph in every class."""
+        order = sorted(self.classes, key=lambda c: (c != "base", self.classes.index(c)))
+        out = []
+        for c in order:
+            out += [(p, "reference", c) for p in self.pantographs]
+            out += [(self.variant_pantograph, v, c) for v in self.variants if v != "reference"]
         return out
 
     @property
