@@ -118,6 +118,16 @@ class Prediction:
     _parts: tuple
 
 
+def _motion(st: "CatenaryState") -> np.ndarray:
+    """The state's u, v, a as the rows of one (3, n) array: the block they are views of when the
+    step made them (no copy), else stacked."""
+    X = st.u.base
+    if (X is not None and X is st.v.base and X is st.a.base and X.shape == (3, st.u.size)
+            and X.flags.c_contiguous):
+        return X
+    return np.stack([st.u, st.v, st.a])
+
+
 def _same_motion(a: "CatenaryState", b: "CatenaryState") -> bool:
     """Whether two states have the same displacements, velocities and accelerations (the slack
     guess does not enter the slack-independent solve)."""
@@ -165,6 +175,8 @@ class _Operator:
     # S^-1 e_j for the load wire's reduced DOFs j (columns in the order of _cw_cols), or None
     # when they exceed the memory budget (then each step solves for its unit loads)
     W: np.ndarray | None = None
+    predictors: np.ndarray | None = None  # (5, 3): see CatenaryDynamics._predictors
+    slack_tables: dict = field(default_factory=dict)  # per slack set: see _slack_tables
 
 
 class CatenaryDynamics:
@@ -264,9 +276,23 @@ class CatenaryDynamics:
                 W = np.asfortranarray(lu.solve(E))
             op = _Operator(dt=dt, lu=lu, Z=Z, BtZ=self.Bt @ Z,
                            d_slack=(1 - self.af) * self.nb * dt * dt * self.k_d,
-                           c_m=c_m, c_k=c_k, W=W)
+                           c_m=c_m, c_k=c_k, W=W, predictors=self._predictors(dt, c_m, c_k))
             self._ops[key] = op
         return op
+
+    def _predictors(self, dt: float, c_m: float, c_k: float) -> np.ndarray:
+        """The (5, 3) matrix taking the state's rows (u, v, a) to u_hat, v_hat, the argument
+        c_k x_m / c_m - u_c - beta v_c of the step's one sparse product, x_m / c_m and u_c
+        (x_m = a_m a + alpha v_c; u_c, v_c the alpha-level predictors)."""
+        am, af, g, b = self.am, self.af, self.gamma, self.nb
+        u_hat = np.array([1.0, dt, dt * dt * (0.5 - b)])
+        v_hat = np.array([0.0, 1.0, dt * (1 - g)])
+        u, v = np.eye(3)[0], np.eye(3)[1]
+        u_c = (1 - af) * u_hat + af * u
+        v_c = (1 - af) * v_hat + af * v
+        x_m = am * np.eye(3)[2] + self.alpha * v_c
+        arg = (c_k / c_m) * x_m - (u_c + self.beta * v_c)
+        return np.array([u_hat, v_hat, arg, x_m / c_m, u_c])
 
     def load_vector(self, x: np.ndarray, f: np.ndarray) -> np.ndarray:
         """Vertical point forces f (upwards) at positions x on the contact wire, spread by the
@@ -419,56 +445,62 @@ class CatenaryDynamics:
         op = self.operator(dt)
         g, b = self.gamma, self.nb
         loaded = np.ones(x1.size, bool) if loaded is None else np.asarray(loaded, bool)
-        u_hat, v_hat, u_c, Y0 = self._base_solve(st, op, dt, x0, x1, f0, loaded)
+        P4, Y0 = self._base_solve(st, op, dt, x0, x1, f0, loaded)
         slack = st.slack
-        Y = Y0.copy()
         if slack.any():
-            # the slack droppers' static forces and removed stiffness on the right-hand side:
-            # S^-1 of sum_d w_d b_d is Z w (Z = S^-1 B precomputed), no new solve
-            idx = np.nonzero(slack)[0]
-            Y[:, 0] += op.Z[:, idx] @ (self.N0[idx] + self.k_d[idx] * self._bt(u_c, idx))
-        Y = self._woodbury(Y, op.Z, op.BtZ, op.d_slack, slack)
+            # the slack droppers' static forces N0_s + k_s b_s.u_c on the free column and their
+            # stiffness removed from S (Woodbury), in one product: with Z_s = S^-1 B_s and
+            # C = (N0_s + k_s b_s.u_c) e_1^T, Y = Y0 + Z_s [C + W_s (B_s^T Y0 + B_s^T Z_s C)],
+            # W_s = (diag(1/w_s) - B_s^T Z_s)^-1 cached per slack set
+            sidx, Zs, inv_small, BtZs = self._slack_tables(op, slack)
+            C = np.zeros((sidx.size, Y0.shape[1]))
+            C[:, 0] = self.N0[sidx] + self.k_d[sidx] * self._bt(P4[4], sidx)
+            Y = Y0 + Zs @ (C + inv_small @ (self._bt(Y0, sidx) + BtZs @ C))
+        else:
+            Y = Y0
         a0 = Y[:, 0]
-        Za = np.zeros((self.n_dofs, x1.size))
-        Za[:, loaded] = Y[:, 1:]
+        if loaded.all():
+            Za = Y[:, 1:]
+        else:
+            Za = np.zeros((self.n_dofs, x1.size))
+            Za[:, loaded] = Y[:, 1:]
         e, coef = self._locate(x1)
         idx = self._cw_red[e]
+        safe, fixed = np.maximum(idx, 0), idx < 0
 
         def at(vec):  # values of reduced vectors at the load points: (P,) or (P, K)
-            safe = np.maximum(idx, 0)
-            vals = np.where((idx >= 0)[..., None] if vec.ndim == 2 else idx >= 0,
-                            vec[safe], 0.0)
+            vals = vec[safe]
+            vals[fixed] = 0.0
             return np.einsum("pa,pa...->p...", coef, vals)
 
         static = np.einsum("pa,pa->p", coef, self.setup.q[self._cw_full[e]])
-        u_free = u_hat + b * dt * dt * a0
-        v_free = v_hat + g * dt * a0
-        # the droppers' elongations at the step end, as an affine map of f1 (cheap slack checks)
-        bt_free = self._bt(u_free)
-        bt_Za = b * dt * dt * self._bt(Za)
-        return Prediction(dt=dt, x1=x1, w_free=static + at(u_free), v_free=at(v_free),
-                          G=b * dt * dt * at(Za), H=g * dt * at(Za),
-                          _parts=(st, u_hat, v_hat, a0, Za, x1, bt_free, bt_Za))
+        # the step's free end (f1 = 0) u_hat + b dt^2 a0, v_hat + g dt a0, read at the loads and
+        # the droppers only (no full vectors); the droppers' elongations as an affine map of f1
+        bdt2, gdt = b * dt * dt, g * dt
+        at_Za = at(Za)
+        bt_free = self._bt(P4[0]) + bdt2 * self._bt(a0)
+        bt_Za = bdt2 * self._bt(Za)
+        return Prediction(dt=dt, x1=x1, w_free=static + at(P4[0]) + bdt2 * at(a0),
+                          v_free=at(P4[1]) + gdt * at(a0), G=bdt2 * at_Za, H=gdt * at_Za,
+                          _parts=(st, P4, None, a0, Za, x1, bt_free, bt_Za))
 
     def _base_solve(self, st, op, dt, x0, x1, f0, loaded):
-        """The slack-independent part of a step: predictors and S^-1 [F_alpha - M (a_m a) -
+        """The slack-independent part of a step: the predictors and S^-1 [F_alpha - M (a_m a) -
         C v_c - K u_c, unit loads at x1], cached so that trying another set of slack droppers
-        (active-set iteration) costs no solve."""
+        (active-set iteration) costs no solve. Returns (P, Y): P the rows u_hat, v_hat, the
+        product's argument, x_m / c_m and u_c (one small matrix times the state's (3, n) block);
+        Y the free response and one column per loaded load."""
         key = (dt, x0.tobytes(), x1.tobytes(), f0.tobytes(), loaded.tobytes())
         cached = self._base
         if cached is not None and cached[1] == key and (
                 cached[0] is st or _same_motion(cached[0], st)):
             return cached[2]
-        am, af, g, b = self.am, self.af, self.gamma, self.nb
-        u, v, a = st.u, st.v, st.a
-        u_hat = u + dt * v + dt * dt * (0.5 - b) * a
-        v_hat = v + dt * (1 - g) * a
-        u_c = (1 - af) * u_hat + af * u
-        v_c = (1 - af) * v_hat + af * v
-        # S^-1 [af F - M x_m - K y_k] with one sparse product: M = (S - c_k K) / c_m, so it is
-        # S^-1 [af F + K (c_k x_m / c_m - y_k)] - x_m / c_m
-        x_m = am * a + self.alpha * v_c
-        rhs = self.K @ ((op.c_k / op.c_m) * x_m - (u_c + self.beta * v_c))
+        af = self.af
+        P = op.predictors @ _motion(st)
+        # S^-1 [af F - M x_m - K (u_c + beta v_c)] with one sparse product: M = (S - c_k K) / c_m,
+        # so it is S^-1 [af F + K (c_k x_m / c_m - u_c - beta v_c)] - x_m / c_m (row 2 of P is
+        # that argument, row 3 x_m / c_m)
+        rhs = self.K @ P[2]
         if x0.size:
             e, coef = self._locate(x0)
             idx = self._cw_red[e]
@@ -486,14 +518,11 @@ class CatenaryDynamics:
             Y[:, 0] = op.lu.solve(rhs)
             e, coef = self._locate(x1[loaded])
             jj = self._cw_col[e]
+            w = np.where(jj >= 0, (1.0 - af) * coef, 0.0)
             for k in range(n_l):
-                col = Y[:, k + 1]
-                col[:] = 0.0
-                for j, c in zip(jj[k].tolist(), coef[k].tolist()):
-                    if j >= 0:
-                        col += ((1.0 - af) * c) * op.W[:, j]
-        Y[:, 0] -= x_m / op.c_m
-        out = (u_hat, v_hat, u_c, Y)
+                Y[:, k + 1] = op.W[:, np.maximum(jj[k], 0)] @ w[k]
+        Y[:, 0] -= P[3]
+        out = (P, Y)
         # keyed by the state (identity, or equal motion after a rollback: a master's trial steps
         # of one step from a restored state then cost no new solve)
         self._base = (st, key, out)
@@ -538,11 +567,18 @@ class CatenaryDynamics:
         return CatenaryState(time=st.time + dt, u=u1, v=v1, a=a1, slack=slack)
 
     def _end_state(self, pred: Prediction, f1: np.ndarray):
-        _, u_hat, v_hat, a0, Za = pred._parts[:5]
-        a1 = a0 + Za @ f1
+        """(u1, v1, a1, slack) of the step with end forces f1: rows of one (3, n) block, so the
+        next step reads the state with one small product."""
+        P, a0, Za = pred._parts[1], pred._parts[3], pred._parts[4]
         dt, b, g = pred.dt, self.nb, self.gamma
-        u1 = u_hat + b * dt * dt * a1
-        v1 = v_hat + g * dt * a1
+        X = np.empty((3, self.n_dofs))
+        u1, v1, a1 = X
+        np.dot(Za, f1, out=a1)
+        a1 += a0
+        np.multiply(a1, b * dt * dt, out=u1)
+        u1 += P[0]
+        np.multiply(a1, g * dt, out=v1)
+        v1 += P[1]
         return u1, v1, a1, self._slack_after(pred, f1)
 
     # --- helpers -------------------------------------------------------------------------------
@@ -559,6 +595,21 @@ class CatenaryDynamics:
         out = np.zeros(self.n_dofs)
         np.add.at(out, self._b_idx[idx].ravel(), (self._b_val[idx] * weights[:, None]).ravel())
         return out
+
+    def _slack_tables(self, op: _Operator, slack: np.ndarray):
+        """(indices, S^-1 B_s, (diag(1/w_s) - B_s^T S^-1 B_s)^-1) of a set of slack droppers,
+        cached per set: the set changes only every few steps."""
+        key = slack.tobytes()
+        hit = op.slack_tables.get(key)
+        if hit is None:
+            idx = np.nonzero(slack)[0]
+            small = np.diag(1.0 / op.d_slack[idx]) - op.BtZ[np.ix_(idx, idx)]
+            hit = (idx, np.asfortranarray(op.Z[:, idx]), np.linalg.inv(small),
+                   op.BtZ[np.ix_(idx, idx)])
+            if len(op.slack_tables) >= 64:
+                op.slack_tables.clear()
+            op.slack_tables[key] = hit
+        return hit
 
     def _woodbury(self, Y, Z, BtZ, w, slack):
         """(S - B_s diag(w) B_s^T)^-1 r from Y = S^-1 r and Z = S^-1 B: the slack droppers'
