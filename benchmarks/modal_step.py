@@ -1,5 +1,5 @@
-"""One step of the modal catenary core (issue 12): the fast step against the step it replaced, in
-one process.
+"""One step of the catenary core (issue 12), modal (default) or full (`--model full`): the fast
+step against the step it replaced, in one process.
 
 For each line (the EN 50318:2002 design with 5 spans: one window's size of the moving modal
 window, m ~ 1,050 coordinates, 45 droppers; with 10 spans: today's EN 50318 line, m ~ 2,100,
@@ -9,12 +9,13 @@ pantograph does) or two 40 m apart: predict + commit (with the active-set retrie
 support_uplift per 1 ms step, the calls a driver makes. Both cores are built from one form-found
 line and run alternately, several times; printed: the CPU time per step (time.process_time of
 this process: robust to other jobs on the machine, not to their use of the caches) of the fast
-step and of the reference (modal_reference.py), as the median over the runs and as the fastest
+step and of the reference (modal_reference.py; for the full model dynamics_reference.py, the step
+of commit cd6d264), as the median over the runs and as the fastest
 chunk of 50 steps (what the step costs when nothing else disturbs the caches), and their ratio.
 Pin BLAS to one thread:
 
     OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 python benchmarks/modal_step.py [--spans 5 10]
-        [--steps 1500] [--repeat 3]
+        [--steps 1500] [--repeat 3] [--model modal|full]
 """
 
 import argparse
@@ -29,7 +30,8 @@ import numpy as np
 from catenary_fmu import modal_kernels
 from catenary_fmu.catenary import MeshOptions
 from catenary_fmu.core import MODAL_CUTOFF_HZ
-from catenary_fmu.dynamics import DynamicsOptions
+from catenary_fmu.dynamics import CatenaryDynamics, DynamicsOptions
+from catenary_fmu.dynamics_reference import ReferenceCatenaryDynamics
 from catenary_fmu.line import load_line
 from catenary_fmu.modal import ModalCatenaryDynamics
 from catenary_fmu.modal_reference import ReferenceModalCatenaryDynamics
@@ -68,31 +70,46 @@ def run(cat, offsets, n_steps: int, speed_m_s: float = 300 / 3.6, dt: float = 1e
     return total / n_steps * 1e6, min(chunks) / CHUNK * 1e6, slack / n_steps
 
 
+def modal_cores(statics) -> dict:
+    cores = {"fast": ModalCatenaryDynamics.from_statics(statics, DynamicsOptions(),
+                                                        cutoff_hz=MODAL_CUTOFF_HZ)}
+    cores["fast"].use_kernels = False
+    if modal_kernels.INSTALLED:
+        cores["compiled"] = ModalCatenaryDynamics.from_statics(
+            statics, DynamicsOptions(), cutoff_hz=MODAL_CUTOFF_HZ)
+        cores["compiled"].use_kernels = True
+        run(cores["compiled"], (0.0,), CHUNK)  # compiles the kernels (or loads them)
+    cores["reference"] = ReferenceModalCatenaryDynamics.from_statics(
+        statics, DynamicsOptions(), cutoff_hz=MODAL_CUTOFF_HZ)
+    return cores
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--spans", type=int, nargs="+", default=[5, 10])
     ap.add_argument("--steps", type=int, default=1500, help="steps per run (default 1500)")
     ap.add_argument("--repeat", type=int, default=3, help="runs of each core (default 3)")
+    ap.add_argument("--model", choices=("modal", "full"), default="modal",
+                    help="the catenary model whose step is measured (default modal)")
     args = ap.parse_args()
     if args.steps < CHUNK or args.repeat < 1:
         ap.error(f"--steps: expected at least {CHUNK}; --repeat: at least 1")
-    print(f"modal core alone, 1 ms steps, 300 km/h, cut-off {MODAL_CUTOFF_HZ:g} Hz; BLAS threads "
+    what = (f"modal core alone, cut-off {MODAL_CUTOFF_HZ:g} Hz" if args.model == "modal"
+            else "full (finite-element) core alone")
+    print(f"{what}, 1 ms steps, 300 km/h; BLAS threads "
           f"{os.environ.get('OPENBLAS_NUM_THREADS', 'unpinned')}; CPU us per step "
           f"(median of {args.repeat} runs of {args.steps} steps / fastest {CHUNK}-step chunk)")
     rows = []
     for spans in args.spans:
         statics = form_find(load_line(line_for(spans)), MeshOptions(element_length_m=1.0, dim=2))
-        cores = {"fast": ModalCatenaryDynamics.from_statics(statics, DynamicsOptions(),
-                                                            cutoff_hz=MODAL_CUTOFF_HZ)}
-        cores["fast"].use_kernels = False
-        if modal_kernels.INSTALLED:
-            cores["compiled"] = ModalCatenaryDynamics.from_statics(
-                statics, DynamicsOptions(), cutoff_hz=MODAL_CUTOFF_HZ)
-            cores["compiled"].use_kernels = True
-            run(cores["compiled"], (0.0,), CHUNK)  # compiles the kernels (or loads them)
-        cores["reference"] = ReferenceModalCatenaryDynamics.from_statics(
-            statics, DynamicsOptions(), cutoff_hz=MODAL_CUTOFF_HZ)
-        m, D = cores["fast"].n_modes, cores["fast"].k_d.size
+        cores = modal_cores(statics) if args.model == "modal" else {
+            "fast": CatenaryDynamics.from_statics(statics, DynamicsOptions()),
+            "reference": ReferenceCatenaryDynamics.from_statics(
+                statics, DynamicsOptions(load_response_budget_mb=0.0))}
+        for cat in cores.values():
+            cat.initialize()
+            cat.operator(1e-3)  # set-up (factorisation, precomputed responses) not timed
+        m, D = getattr(cores["fast"], "n_modes", cores["fast"].n_dofs), cores["fast"].k_d.size
         for label, offsets in (("1 load", (0.0,)), ("2 loads", (0.0, 40.0))):
             got = {name: [] for name in cores}
             for _ in range(args.repeat):  # alternately: all see the same machine load
@@ -107,7 +124,8 @@ def main():
                   flush=True)
             rows.append((spans, m, D, label, med, low))
     names = list(rows[0][4]) if rows else []
-    print("\nCPU us per step, median of the runs / fastest chunk")
+    print("\nCPU us per step, median of the runs / fastest chunk (m: modes, or DOFs of the full "
+          "model)")
     print("spans      m    D  loads    | " + " | ".join(f"{k:>17s}" for k in names)
           + " | reference / fast")
     for spans, m, D, label, med, low in rows:

@@ -99,7 +99,13 @@ class CatenaryState:
     load_f: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def copy(self) -> "CatenaryState":
-        return CatenaryState(time=self.time, u=self.u.copy(), v=self.v.copy(), a=self.a.copy(),
+        X = self.u.base
+        if (X is not None and X is self.v.base and X is self.a.base and X.ndim == 2
+                and X.shape[0] == 3):  # the rows of one block (the full model's step): keep it
+            u, v, a = X.copy()
+        else:
+            u, v, a = self.u.copy(), self.v.copy(), self.a.copy()
+        return CatenaryState(time=self.time, u=u, v=v, a=a,
                              slack=self.slack.copy(), load_x=np.array(self.load_x, float),
                              load_f=np.array(self.load_f, float))
 

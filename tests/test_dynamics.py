@@ -200,3 +200,41 @@ def test_a_step_satisfies_the_generalised_alpha_balance(en50318, budget_mb):
     rhs = (1 - af) * dyn.load_vector(x1, f1) + af * dyn.load_vector(x0, f0)
     scale = np.abs(M @ s1.a).max() + np.abs(K @ s1.u).max()
     assert np.abs(lhs - rhs).max() < 1e-9 * scale
+
+
+def test_the_step_is_the_reference_step_to_round_off(en50318):
+    """The step of dynamics.py (one sparse product, precomputed unit-load responses, slack
+    tables cached per set, the state as one block) against the step it replaced
+    (dynamics_reference.py, commit cd6d264): two pantograph loads with a varying force that
+    slackens droppers, 400 steps of the active-set loop a driver runs, with a rollback."""
+    from catenary_fmu.dynamics_reference import ReferenceCatenaryDynamics
+
+    cores = [CatenaryDynamics.from_statics(en50318),
+             ReferenceCatenaryDynamics.from_statics(en50318,
+                                                    DynamicsOptions(load_response_budget_mb=0.0))]
+    out = []
+    for cat in cores:
+        x = np.array([100.0, 140.0])
+        f = np.array([120.0, 120.0])
+        cat.initialize(x, f)
+        slack, heights = 0, []
+        for i in range(400):
+            if i == 200:
+                saved = cat.get_state()
+            if i == 250:
+                cat.set_state(saved)  # a master's rollback: the state comes back as a copy
+            x1 = x + 300 / 3.6 * 1e-3
+            f1 = np.array([150.0 + 120.0 * math.sin(2 * math.pi * 4.0 * i * 1e-3), 110.0])
+            for k in range(8):
+                if cat.commit(cat.predict(1e-3, x1, f, x), f1, force=k == 7):
+                    break
+            slack += int(cat.slack.sum())
+            heights.append(cat.wire_height(x1))
+            x, f = x1, f1
+        out.append((np.array(heights), cat.get_state(), slack, cat.support_uplift()))
+    (h_new, s_new, n_new, up_new), (h_ref, s_ref, n_ref, up_ref) = out
+    assert n_ref > 50 and n_new == n_ref  # droppers slackened, the same ones at the same steps
+    np.testing.assert_allclose(h_new, h_ref, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(s_new.u, s_ref.u, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(s_new.a, s_ref.a, rtol=0, atol=1e-7 * np.abs(s_ref.a).max())
+    np.testing.assert_allclose(up_new, up_ref, rtol=0, atol=1e-12)
