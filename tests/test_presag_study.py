@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from orchestrator.scenario import load_run_scenario
-from orchestrator.studies.presag_study import (VARIANTS, Plan, case_scenario, full_plan,
-                                               judge_study, overall, verdicts_markdown)
+from orchestrator.studies.presag_study import (VARIANTS, Plan, StudyError, case_scenario, full_plan,
+                                               judge_study, overall, subset_plan,
+                                               verdicts_markdown)
 from orchestrator.studies.seed_measures import DIFFERS, HOLDS, UNDECIDED, Tables
 
 SPEEDS = (160.0, 200.0, 250.0, 300.0, 330.0, 360.0)
@@ -75,3 +76,21 @@ def test_full_plan_is_the_measures_files_grid():
     assert len(plan.presags) == 11 and plan.classes == ("low", "base", "high")
     # 3 pantographs and 3 variants (one pantograph), each 3 classes x 21 x 11
     assert plan.n_runs == (3 + 3) * 3 * 21 * 11
+
+
+def test_a_part_of_the_study_keeps_the_grid_and_the_plans_order():
+    plan = full_plan()
+    part = subset_plan(plan, classes=("base",), pantographs=("benchmark-3mass", "dsa380"))
+    assert (part.speeds, part.presags) == (plan.speeds, plan.presags)
+    assert part.cases() == [("dsa380", "reference", "base"), ("benchmark-3mass", "reference", "base"),
+                            ("dsa380", "presag-end-droppers", "base"),
+                            ("dsa380", "steady-arm-no-load", "base"),
+                            ("dsa380", "straight-contact-wire", "base")]
+    assert part.n_runs == 5 * 21 * 11
+    assert subset_plan(plan) is plan
+    # the base class first, whole: a study stopped part-way has every pantograph and variant
+    assert [c[2] for c in plan.cases()[:6]] == ["base"] * 6
+    with pytest.raises(StudyError, match=r"--classes: 'medium': expected .*low, base, high"):
+        subset_plan(plan, classes=("base", "medium"))
+    with pytest.raises(StudyError, match=r"--variants: nothing given"):
+        subset_plan(plan, variants=())

@@ -10,10 +10,14 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ..studies.presag_study import StudyError, full_plan, quick_plan, run_study
+from ..studies.presag_study import StudyError, full_plan, quick_plan, run_study, subset_plan
 from ..studies.seed_measures import DIFFERS
 from .progress import error, say
 from .signals import StopRequest
+
+
+def _names(text: str | None) -> tuple[str, ...] | None:
+    return None if text is None else tuple(t.strip() for t in text.split(",") if t.strip())
 
 
 def main(args) -> int:
@@ -23,6 +27,12 @@ def main(args) -> int:
         return 2
     quick = getattr(args, "quick", False)
     plan = quick_plan() if quick else full_plan()
+    try:
+        plan = subset_plan(plan, **{k: _names(getattr(args, k, None))
+                                    for k in ("classes", "pantographs", "variants")})
+    except StudyError as exc:
+        error(str(exc))
+        return 2
     out = Path(args.out or "results/validate-seed-presag")
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -30,7 +40,7 @@ def main(args) -> int:
         error(f"--out: cannot create {out}: {exc.strerror or exc}")
         return 2
     if not quick:
-        say(f"the full study is {plan.n_runs} runs (hours); it is resumable: the same command "
+        say(f"the study is {plan.n_runs} runs (hours); it is resumable: the same command "
             "runs only what is missing; --quick runs a small grid")
     with StopRequest() as stop:
         try:

@@ -36,6 +36,13 @@ def register(sub) -> None:
                    help="seed-presag: worker processes (default: the CPU count)")
     p.add_argument("--quick", action="store_true",
                    help="seed-presag: a small grid (base class, 200 and 330 km/h, 3 pre-sags, one pantograph)")
+    for name, what in (("classes", "tension classes (low, base, high)"),
+                       ("pantographs", "pantographs (dsa380, en50318-2002, benchmark-3mass)"),
+                       ("variants", "variants (reference, presag-end-droppers, "
+                                    "steady-arm-no-load, straight-contact-wire)")):
+        p.add_argument(f"--{name}", default=None, metavar="A,B",
+                       help=f"seed-presag: only these {what}, comma-separated (default all): "
+                            "a part of the study, judged on what it has")
     p.add_argument("--json", action="store_true",
                    help='print {"passed": ..., "checks": [...]} as JSON')
     p.add_argument("--out", default=None, metavar="DIR",
@@ -49,6 +56,11 @@ def main(args) -> int:
     if case == "seed-presag":
         from .seed import main as seed_main
         return seed_main(args)
+    given = [f"--{n}" for n in ("classes", "pantographs", "variants", "workers")
+             if getattr(args, n, None) is not None] + (["--quick"] if args.quick else [])
+    if given:
+        error(f"{', '.join(given)}: only for the seed-presag study, not for {case}")
+        return 2
     out = Path(args.out or f"results/validate-{case}")
     try:
         out.mkdir(parents=True, exist_ok=True)

@@ -93,6 +93,33 @@ def quick_plan() -> Plan:
                 pantographs=QUICK["pantographs"], variants=QUICK["variants"])
 
 
+def subset_plan(plan: Plan, classes=None, pantographs=None, variants=None) -> Plan:
+    """The part of `plan` with only the named classes, pantographs and variants (None: all of
+    the plan's); a name the plan does not have is a StudyError naming what it has."""
+    picked = {}
+    for key, names in (("classes", classes), ("pantographs", pantographs),
+                       ("variants", variants)):
+        have = getattr(plan, key)
+        if names is None:
+            continue
+        names = tuple(dict.fromkeys(names))
+        bad = [n for n in names if n not in have]
+        if bad or not names:
+            raise StudyError(f"--{key}: {', '.join(map(repr, bad)) or 'nothing given'}: expected "
+                             f"a comma-separated choice of {', '.join(have)}")
+        picked[key] = tuple(n for n in have if n in names)  # the plan's order
+    if not picked:
+        return plan
+    out = Plan(classes=picked.get("classes", plan.classes), speeds=plan.speeds,
+               presags=plan.presags, pantographs=picked.get("pantographs", plan.pantographs),
+               variants=picked.get("variants", plan.variants),
+               variant_pantograph=plan.variant_pantograph, measures=plan.measures)
+    if not out.cases():
+        raise StudyError("--pantographs / --variants: no case left (the variants run with "
+                         f"the pantograph {plan.variant_pantograph!r})")
+    return out
+
+
 def case_scenario(out: Path, pantograph: str, variant: str, cls: str) -> Path:
     """The base scenario of one case (the class's shipped scenario with the pantograph and the
     variant's line), written under out/bases (its sources say where each value comes from)."""
