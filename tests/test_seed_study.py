@@ -6,6 +6,7 @@ tests/test_presag_study.py.)"""
 
 import json
 
+import numpy as np
 import pandas as pd
 
 from orchestrator.cli import main
@@ -36,6 +37,11 @@ def test_quick_seed_study_writes_verdicts_tables_and_figures(tmp_path, capsys):
     assert ((5.0 < stds) & (stds < 100.0)).all()  # physical contact-force stds [N]
     assert (scatter > 0).all()  # every std comes with its span-to-span spread
     assert (stds.max(axis=1) - stds.min(axis=1)).max() > 1.0  # pre-sag changes the result
+    # the per-span stds the paired verdicts come from: 5 evaluated spans (6-10), their mean is
+    # not the whole section's std but close to it
+    spans = pd.read_csv(tmp_path / "span_std_dsa380_reference_base.csv", index_col=[0, 1])
+    assert spans.shape == (6, 5) and list(spans.index.names) == ["speed_km_h", "presag_per_mille"]
+    np.testing.assert_allclose(spans.mean(axis=1).to_numpy().reshape(2, 3), stds, rtol=0.15)
     # the same command again runs nothing new (resumable) and gives the same verdicts
     again = main(["validate", "seed-presag", "--quick", "--json", "--out", str(tmp_path),
                   "--workers", "2"])

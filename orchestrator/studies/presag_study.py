@@ -10,6 +10,8 @@ what is missing). `run_study(plan, out)` runs them and writes under `out`:
 
 - `cases/<pantograph>/<variant>/<class>/`: the sweep (its runs, its table);
 - `std_<pantograph>_<variant>_<class>.csv`: std and span scatter per speed and pre-sag;
+  `span_std_<pantograph>_<variant>_<class>.csv`: the std of each evaluated span (the paired
+  verdicts are computed from these);
 - `fig5_std_base.png`, `fig7_std_low.png`, `fig8_std_high.png` per pantograph (reference
   variant) with the span-to-span band, `fig9_optimal_presag_<pantograph>.png` with the band of
   pre-sags not established worse than the optimum;
@@ -286,6 +288,13 @@ def write_outputs(out: Path, plan: Plan, tables: dict, result: dict) -> None:
                 frame[f"span_sd_{p:g}"] = sd[:, j]
             pd.DataFrame(frame, index=pd.Index(tt.speeds, name="speed_km_h")).to_csv(
                 out / f"std_{pan}_{var}_{cls}.csv")
+            # the std of every evaluated span: what the paired verdicts are computed from
+            spans = tt.span_std.reshape(-1, tt.span_std.shape[2])
+            grid = pd.MultiIndex.from_product([tt.speeds, tt.presags],
+                                              names=["speed_km_h", "presag_per_mille"])
+            pd.DataFrame(spans, index=grid, columns=[f"span_{k + 1}_std" for k in
+                                                     range(spans.shape[1])]).to_csv(
+                out / f"span_std_{pan}_{var}_{cls}.csv")
             if var != "reference":
                 continue
             fig, ax = plt.subplots(figsize=(7, 4.2), constrained_layout=True)
