@@ -114,3 +114,42 @@ def test_an_unreachable_scheduler_is_a_clear_error(tmp_path, capsys):
 def test_every_shipped_sweep_file_loads_with_every_point_a_valid_scenario(path):
     sweep = load_sweep(path)  # checks every point as a scenario before anything runs
     assert len(list(sweep.points())) > 1
+
+
+def _fake_point(base, driver, overrides, fmus, stop=None):
+    """Stands in for a run in the pool's workers (forked from the test, so they see it): the
+    point with speed 13 kills its worker process every time; the others take 0.3 s."""
+    import os
+    import time
+
+    if "run.speed_km_h=13" in overrides:
+        os._exit(9)
+    time.sleep(0.3)
+    return {"overrides": list(overrides), "status": "ok", "metrics": [{"std": 1.0}]}
+
+
+@pytest.mark.skipif(__import__("multiprocessing").get_start_method() != "fork",
+                    reason="the stand-in run reaches the workers by fork")
+def test_a_worker_process_that_dies_loses_no_other_run(tmp_path, monkeypatch):
+    """A worker killed mid-run (out of memory, a vendor FMU's crash) breaks the local pool: the
+    sweep goes on in a new pool, every other point is stored once, and the point whose worker
+    died when it ran alone is stored as failed with a message saying so; its neighbours, which
+    died with it, run again and are not blamed."""
+    from orchestrator.studies import workers
+    from orchestrator.studies.sweep import Sweep, run_sweep
+
+    monkeypatch.setattr(workers, "run_point", _fake_point)
+    base = tmp_path / "base.toml"
+    base.write_text(BASE)
+    speeds = (10, 11, 12, 13, 14, 15, 16)
+    sweep = Sweep(name="dies", origin="test", base=base, driver="direct",
+                  axes=(("run.speed_km_h", speeds),))
+    said = []
+    table = run_sweep(sweep, tmp_path / "out", workers=2, say=said.append)
+    status = {r["overrides"][0]: r["status"] for r in table}
+    assert status.pop("run.speed_km_h=13") == "failed"
+    assert set(status.values()) == {"ok"} and len(status) == 6
+    failed = [r for r in table if r["status"] == "failed"][0]
+    assert "died while it ran alone" in failed["error"] and "--retry-failed" in failed["error"]
+    assert len(list((tmp_path / "out" / "runs").glob("*.json"))) == 7  # each point stored once
+    assert any("lost, not stored" in s for s in said)

@@ -111,32 +111,95 @@ def _pool_point(*args) -> dict:
             os._exit(0)  # the sweep is gone: nobody will take the result
 
 
-def run_pool(todo, sweep, fmus, workers, report, stop) -> bool:
-    """The points on a local process pool; False when stopped before all were done."""
-    import multiprocessing
+POOL_RESTARTS = 5  # new pools after a worker process died with others beside it, per sweep
 
-    context = multiprocessing.get_context()
-    event = context.Event()
-    pool = ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1,
-                               initializer=_init_worker, initargs=(event,))
+
+def run_pool(todo, sweep, fmus, workers, report, stop) -> bool:
+    """The points on a local process pool; False when stopped before all were done.
+
+    A worker process that dies (killed for memory, a crash in a vendor FMU's binary) breaks
+    the pool and takes the points in flight with it: they are reported "lost" (not stored) and
+    run again one at a time in a pool of their own, then a new pool takes the rest. A point
+    whose worker dies while it runs alone is stored as failed with a message saying so
+    (`--retry-failed` runs it again); its neighbours are not blamed."""
+    n = workers or os.cpu_count() or 1
+    left = [o for o, _ in todo]
+    suspects: list[tuple] = []
+    restarts = 0
+    while left or suspects:
+        if stop is not None and stop():
+            return False
+        alone = bool(suspects)
+        batch = [suspects.pop(0)] if alone else left
+        stopped, broken, unfinished = _pool_pass(batch, 1 if alone else n, sweep, fmus, report,
+                                                 stop)
+        if stopped:
+            return False
+        if broken is None:
+            if not alone:
+                left = []
+            continue
+        if alone:
+            (o,) = batch
+            report(o, {"overrides": list(o), "status": "failed",
+                       "error": f"its worker process died while it ran alone ({broken}), and "
+                                "before beside others: out of memory, or a crash in native code; "
+                                "--retry-failed runs it again"})
+            continue
+        in_flight = unfinished[:n]  # the pool takes points in order: these were running
+        for o in in_flight:
+            report(o, {"overrides": list(o), "status": "lost",
+                       "error": f"its worker process died ({broken}); it runs again alone"})
+        suspects += in_flight
+        left = unfinished[n:]
+        restarts += 1
+        log.warning("a worker process died; %d runs again alone, then a new pool for the %d left",
+                    len(in_flight), len(left))
+        if restarts > POOL_RESTARTS:
+            raise PoolError(f"worker processes died {restarts} times ({broken}), each time "
+                            "with others beside them: stopped; every finished run is stored, "
+                            "the same command resumes")
+    return True
+
+
+def _pool_pass(points, workers, sweep, fmus, report, stop):
+    """One pool over `points`: (stopped, the BrokenProcessPool that ended it or None, the
+    points not finished, in order)."""
+    import multiprocessing
+    from concurrent.futures.process import BrokenProcessPool
+
+    event = multiprocessing.get_context().Event()
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=_init_worker,
+                               initargs=(event,))
+    broken, stopped = None, False
     try:
         pending = {pool.submit(_pool_point, str(sweep.base), sweep.driver, o, fmus): o
-                   for o, _ in todo}
-        stopped = False
-        while pending:
+                   for o in points}
+        while pending and broken is None:
             done, _ = wait(pending, timeout=WATCH_INTERVAL_S, return_when=FIRST_COMPLETED)
             for fut in done:
-                report(pending.pop(fut), fut.result())
-            if not stopped and stop is not None and stop():
+                try:
+                    row = fut.result()
+                except BrokenProcessPool as exc:
+                    broken = exc
+                    break
+                report(pending.pop(fut), row)
+            if broken is None and not stopped and stop is not None and stop():
                 stopped = True
                 event.set()  # the running points stop at their next step
                 for fut in list(pending):
                     if fut.cancel():
                         pending.pop(fut)
-        return not stopped
     finally:
         event.set()
         pool.shutdown(wait=True, cancel_futures=True)
+    unfinished = []
+    for fut, o in pending.items():  # after a break: those that finished first still count
+        if fut.done() and not fut.cancelled() and fut.exception() is None:
+            report(o, fut.result())
+        else:
+            unfinished.append(o)
+    return stopped, broken, unfinished
 
 
 def check_reachable(address: str) -> None:
