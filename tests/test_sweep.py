@@ -153,3 +153,39 @@ def test_a_worker_process_that_dies_loses_no_other_run(tmp_path, monkeypatch):
     assert "died while it ran alone" in failed["error"] and "--retry-failed" in failed["error"]
     assert len(list((tmp_path / "out" / "runs").glob("*.json"))) == 7  # each point stored once
     assert any("lost, not stored" in s for s in said)
+
+
+def test_a_stored_run_is_not_reused_after_its_line_file_or_fmu_changed(tmp_path):
+    """The stored run's key covers the files a point reads besides its scenario: the line file
+    and the file it extends, and a vendor FMU; a point with none keeps the key it had."""
+    from orchestrator.studies.sweep import Sweep
+
+    (tmp_path / "parent.toml").write_text('[line]\nextends = "en50318-2002"\n')
+    (tmp_path / "line.toml").write_text('[line]\nextends = "parent.toml"\n')
+    base = tmp_path / "base.toml"
+    base.write_text(BASE.replace('preset = "en50318-2002"', 'file = "line.toml"', 1))
+    assert 'file = "line.toml"' in base.read_text()
+    sweep = Sweep(name="k", origin="test", base=base, driver="direct",
+                  axes=(("run.speed_km_h", (250.0,)),))
+    (point,) = sweep.points()
+    keys = [sweep.key(point)]
+    (tmp_path / "parent.toml").write_text('[line]\nextends = "en50318-2002"\n[presag]\n'
+                                          'per_mille = 0.3\n')
+    keys.append(sweep.key(point))
+    (tmp_path / "line.toml").write_text('[line]\nextends = "parent.toml"\n# edited\n')
+    keys.append(sweep.key(point))
+    fmu = tmp_path / "vendor.fmu"
+    fmu.write_bytes(b"first")
+    with_fmu = ("run.speed_km_h=250.0", f'pantograph.1.fmu="{fmu.as_posix()}"')
+    keys.append(sweep.key(with_fmu))
+    fmu.write_bytes(b"second, a new release")
+    keys.append(sweep.key(with_fmu))
+    assert len(set(keys)) == len(keys)
+    assert sweep.key(point) == keys[2]  # the same files, the same key
+    plain = tmp_path / "plain.toml"
+    plain.write_text(BASE)
+    import hashlib
+
+    h = hashlib.sha256(plain.read_bytes() + b"direct" + b"\0" + point[0].encode())
+    assert Sweep(name="p", origin="test", base=plain, driver="direct",
+                 axes=sweep.axes).key(point) == h.hexdigest()[:20]

@@ -91,6 +91,48 @@ def ship_point(base: Path, overrides: Sequence[str], fmus: FmuSet) -> ShippedRun
     return ShippedRun(str(base), tuple(overrides), data, files, vendors)
 
 
+_DIGESTS: dict[tuple, str] = {}  # (path, size, mtime) -> sha256 of the content
+
+
+def _digest(path: Path) -> str:
+    st = path.stat()
+    key = (str(path), st.st_size, st.st_mtime_ns)
+    if key not in _DIGESTS:
+        _DIGESTS[key] = hashlib.sha256(path.read_bytes()).hexdigest()
+    return _DIGESTS[key]
+
+
+def point_files(base: Path, overrides: Sequence[str]) -> list[tuple[str, str]]:
+    """(role, sha256) of the files a point reads besides its scenario file: its line file and
+    every file that one extends, its vendor FMUs; [] for a point with none (or a scenario that
+    cannot be read: its run names the problem)."""
+    base = Path(base).resolve()
+    try:
+        data = apply_overrides(read_scenario_data(base), overrides)
+    except Exception:  # noqa: BLE001 - the run itself reports a bad scenario
+        return []
+    out = []
+    line = data.get("line")
+    if isinstance(line, dict) and isinstance(line.get("file"), str):
+        path = Path(line["file"])
+        path = path if path.is_absolute() else base.parent / path
+        try:
+            files = line_bundle(path)[0]
+        except OSError:
+            files = {}
+        out += [(f"line:{name}", hashlib.sha256(b).hexdigest()) for name, b in sorted(files.items())]
+    pans = data.get("pantograph", [])
+    for k, pan in enumerate([pans] if isinstance(pans, dict) else pans):
+        if isinstance(pan, dict) and isinstance(pan.get("fmu"), str) and pan["fmu"]:
+            path = Path(pan["fmu"])
+            path = path if path.is_absolute() else base.parent / path
+            try:
+                out.append((f"fmu:{k}", _digest(path)))
+            except OSError:
+                pass
+    return out
+
+
 def line_bundle(path: Path) -> tuple[dict[str, bytes], str]:
     """A line definition file and every file it `extends` (a name that is a file beside it;
     a preset name is installed with the models and is not sent), as {name: bytes} with names

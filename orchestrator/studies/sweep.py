@@ -12,8 +12,8 @@ with a list of values; the grid is their product::
     "line.presag_per_mille" = [0.0, 0.2, 0.5]
 
 Each run is stored in DIR/runs/<key>.json by the sweep's process the moment its worker
-returns it (key: a hash of the base scenario's text, the driver and the run's overrides; a
-point that comes back twice is stored once), so a sweep that is killed and started
+returns it (key: a hash of the base scenario's text, the driver, the run's overrides and the
+contents of its line files and vendor FMUs; a point that comes back twice is stored once), so a sweep that is killed and started
 again skips every finished run and loses none. A run that is stopped (Ctrl-C, SIGTERM to the
 sweep, its process killed) is not stored, so a resumed sweep redoes it; runs stored as failed
 are redone with `--retry-failed`. Stopping the sweep's process ends its workers: at once when
@@ -44,6 +44,7 @@ from ..analysis.quantities import QUANTITIES
 from ..problems import InputProblem
 from ..runs.fmus import fmu_dir, prepare_fmus
 from ..scenario import ScenarioError, SetError, load_run_scenario
+from .shipping import point_files
 from .workers import PoolError, run_pool
 
 log = logging.getLogger(__name__)
@@ -68,11 +69,18 @@ class Sweep:
                 for combo in itertools.product(*(vals for _, vals in self.axes))]
 
     def key(self, overrides: Sequence[str]) -> str:
+        """The stored run's name: a hash of the base scenario's text, the driver, the overrides
+        and the contents of the files the point reads besides (its line file and every file
+        it extends, its vendor FMUs): editing a line file or replacing an FMU makes the
+        points that use it new, never a stale result. (A point with none of them has the key
+        it had before files were hashed.)"""
         h = hashlib.sha256()
         h.update(self.base.read_bytes())
         h.update(self.driver.encode())
         for o in overrides:
             h.update(b"\0" + o.encode())
+        for name, digest in point_files(self.base, overrides):
+            h.update(b"\0file\0" + name.encode() + b"\0" + digest.encode())
         return h.hexdigest()[:20]
 
 
