@@ -39,6 +39,14 @@ def test_grid_runs_in_parallel_into_one_table(tmp_path, capsys):
     assert sorted(zip(table["run.speed_km_h"], table["line.presag_per_mille"])) == [
         (250.0, 0.0), (250.0, 0.5), (300.0, 0.0), (300.0, 0.5)]
     assert (table["std"] > 10).all()
+    # each stored run says what made it: the software's versions and the model configuration
+    import json
+
+    from orchestrator import __version__
+    for run in (tmp_path / "out" / "runs").glob("*.json"):
+        record = json.loads(run.read_text())["record"]
+        assert record["versions"]["ocl_cosim"] == __version__
+        assert record["core_config"]["catenary"]["line"] == "en50318-2002"
     # a second start finds everything done and recomputes nothing
     stamps = {p: p.stat().st_mtime_ns for p in (tmp_path / "out" / "runs").glob("*.json")}
     assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 0

@@ -94,7 +94,8 @@ def ship_point(base: Path, overrides: Sequence[str], fmus: FmuSet) -> ShippedRun
 _DIGESTS: dict[tuple, str] = {}  # (path, size, mtime) -> sha256 of the content
 
 
-def _digest(path: Path) -> str:
+def file_digest(path: Path) -> str:
+    """sha256 of a file's content (remembered while its size and time stay the same)."""
     st = path.stat()
     key = (str(path), st.st_size, st.st_mtime_ns)
     if key not in _DIGESTS:
@@ -127,7 +128,7 @@ def point_files(base: Path, overrides: Sequence[str]) -> list[tuple[str, str]]:
             path = Path(pan["fmu"])
             path = path if path.is_absolute() else base.parent / path
             try:
-                out.append((f"fmu:{k}", _digest(path)))
+                out.append((f"fmu:{k}", file_digest(path)))
             except OSError:
                 pass
     return out

@@ -18,8 +18,10 @@ from typing import Any, Callable
 
 from ..analysis.evaluation import evaluate
 from ..runs.drivers import run_scenario
+from ..runs.outputs import jsonable, versions
 from ..runs.systems import InputError
 from ..scenario import Scenario, ScenarioError, load_run_scenario
+from .shipping import file_digest
 
 log = logging.getLogger(__name__)
 
@@ -59,6 +61,11 @@ def run_row(make_scenario: Callable[[], Scenario], driver: str, overrides: tuple
             metrics = evaluate(outcome.ts, scenario.evaluation_spans, scenario.cutoff_hz,
                                scenario.speed_m_s)
             row.update(status="ok", metrics=metrics)
+        # what the row was made with: the software's versions, the driver's record (core
+        # configuration or FMU parameters, vendor FMUs with their checksums), our FMUs'
+        row["record"] = {**jsonable(outcome.record), "versions": versions(),
+                         **({"fmus": {k: {"file": Path(v).name, "sha256": file_digest(Path(v))}
+                                      for k, v in fmus.items()}} if fmus else {})}
     except (InputError, ScenarioError, ValueError) as exc:
         row.update(status="failed", error=str(exc))
     row["wall_time_s"] = time.perf_counter() - t0
