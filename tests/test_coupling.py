@@ -51,3 +51,28 @@ def test_stepper_state_restores_the_prediction():
     stepper.set_state(saved)
     assert np.array_equal(stepper.w_free, w_free) and np.array_equal(stepper.G, G)
     assert G[0, 0] > 0 and abs(G[0, 1]) < 1e-3 * G[0, 0]  # 20 m apart: barely coupled in 1 ms
+
+
+@pytest.mark.parametrize("case", range(40))
+def test_one_pantographs_contact_solve_is_the_general_solve(case):
+    """The plain-float contact solve of one pantograph gives the general (array) solve's
+    numbers exactly, through Newton steps, brackets and bisections: trials with a contact
+    switch (force 0 below a height), steep and flat slopes, a start at zero force."""
+    from orchestrator.master.coupling import _solve_many, _solve_one
+
+    rng = np.random.default_rng(case)
+    G = np.array([[rng.uniform(1e-6, 5e-4)]])
+    k = rng.uniform(1e3, 3e5)  # the pantograph's stiffness against the wire (N/m)
+    w0 = rng.uniform(-2e-3, 2e-3)
+    p0 = rng.uniform(0.0, 300.0)
+
+    def trial(f):  # force falls as the wire rises, clipped at zero (loss of contact)
+        w = float(G[0, 0] * f[0])
+        return np.array([max(p0 - k * (w - w0) - 0.3 * k * max(w - w0, 0.0), 0.0)])
+
+    f0 = np.array([rng.choice([0.0, rng.uniform(0.0, 400.0)])])
+    slope = np.array([rng.choice([0.0, -rng.uniform(0.0, 2 * k)])])
+    a = _solve_one(trial, float(f0[0]), float(G[0, 0]), float(slope[0]), 1e-7, 40)
+    b = _solve_many(trial, f0, G, slope, 1e-7, 40)
+    for x, y in zip(a, b):
+        assert np.array_equal(x, y)

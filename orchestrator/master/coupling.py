@@ -10,6 +10,7 @@ Shared by the direct driver and the FMU master.
 
 from __future__ import annotations
 
+import math
 from typing import Callable
 
 import numpy as np
@@ -42,6 +43,13 @@ def solve_contact_forces(trial: Callable[[np.ndarray], np.ndarray], f0: np.ndarr
     """(f, P(w(f)), slope): the end forces, the pantographs' answer at them (equal to f within
     rtol) and the updated slopes dP/dw. `trial(f)` runs the pantographs' trial steps against
     w_free + G f and returns their end forces; its last call is at the returned f."""
+    if f0.size == 1:
+        return _solve_one(trial, float(f0[0]), float(G[0, 0]), float(slope[0]), rtol,
+                          max_iterations)
+    return _solve_many(trial, f0, G, slope, rtol, max_iterations)
+
+
+def _solve_many(trial, f0, G, slope, rtol, max_iterations):
     P = f0.size
     f = np.maximum(f0, 0.0)
     lo, hi = np.zeros(P), np.full(P, np.inf)
@@ -62,6 +70,38 @@ def solve_contact_forces(trial: Callable[[np.ndarray], np.ndarray], f0: np.ndarr
         f, lo, hi = _bracketed(f, r, step, lo, hi)
     raise ContactSolveError(f"contact forces did not converge in {max_iterations} trial steps "
                             f"(residual {np.max(np.abs(r)):.3e} N)")
+
+
+def _solve_one(trial, f0: float, G: float, slope: float, rtol: float, max_iterations: int):
+    """`solve_contact_forces` for one pantograph in plain floats: the same operations in the
+    same order (the same numbers), without the small-array overhead (a few microseconds per
+    operation, tens per step)."""
+    f = max(f0, 0.0)
+    lo, hi = 0.0, math.inf
+    w_prev = p_prev = None
+    for _ in range(max_iterations):
+        p = float(trial(np.array([f]))[0])
+        r = p - f
+        if abs(r) <= rtol * max(1.0, abs(p)):
+            return np.array([f]), np.array([p]), np.array([slope])
+        w = G * f
+        if w_prev is not None:
+            dw = w - w_prev
+            if abs(dw) > 1e-15:
+                slope = (p - p_prev) / dw
+        w_prev, p_prev = w, p
+        step = r / (1.0 - slope * G)
+        if r > 0:
+            lo = max(lo, f)
+        else:
+            hi = min(hi, f)
+        f_new = f + step
+        if lo < f_new < hi:
+            f = f_new
+        else:
+            f = 0.5 * (lo + hi) if math.isfinite(hi) else max(2.0 * f, f + abs(r))
+    raise ContactSolveError(f"contact forces did not converge in {max_iterations} trial steps "
+                            f"(residual {abs(r):.3e} N)")
 
 
 def solve_interface_forces(evaluate: Callable[[np.ndarray], np.ndarray], f_start: np.ndarray,
