@@ -40,7 +40,7 @@ from orchestrator.runs.drivers import run_scenario  # noqa: E402
 from orchestrator.scenario import load_run_scenario  # noqa: E402
 
 OUT = ROOT / "docs" / "seed-presag" / "investigation"
-STUDY = ROOT / "docs" / "seed-presag"
+STUDY = ROOT / "docs" / "seed-presag" / "coarse"  # the coarse study these stages examine
 CACHE = ROOT / "results" / "presag-investigation" / "runs"
 SCEN = ROOT / "scenarios"
 CLASSES = ("low", "base", "high")
@@ -442,7 +442,7 @@ def stage_tables() -> None:
     common = [(v, p) for v in study.index for p in study.columns
               if v in d.index and p in d.columns and not np.isnan(d.loc[v, p])]
     dev = max(abs(d.loc[v, p] - study.loc[v, p]) for v, p in common)
-    print(f"reruns vs docs/seed-presag/std_base.csv: {len(common)} points, largest difference "
+    print(f"reruns vs docs/seed-presag/coarse/std_base.csv: {len(common)} points, largest difference "
           f"{dev:.2e} N")
 
     # H2: the pantograph (base class)
