@@ -51,6 +51,15 @@ def test_study_table_by_pantograph_overall_and_variants():
     assert result["table"]["low-insensitive-low-speed"]["overall"] == "not judged"
     text = verdicts_markdown(plan, result)
     assert "depends on the pantograph" in text and "steady-arm-no-load" in text
+    # per speed: below 220 km/h (160, 200) the flat case holds at both, the other differs at both
+    per_speed = next(l for l in text.splitlines()
+                     if l.startswith("| below about 220 km/h") and l.count("/") >= 6)
+    assert per_speed.split(" | ")[1:] == ["2 / 0 / 0", "0 / 2 / 0", "0 / 2 / 0 |"]
+    # the earliest measures beside, for each pantograph
+    assert "| finding | dsa380 | en50318-2002 |" in text
+    row = next(l for l in text.splitlines() if l.startswith("| base-slight-helps | "))
+    assert [c.strip() for c in row.strip("|").split("|")][1:] in (
+        [a, b] for a in ("True", "False") for b in ("True", "False"))
 
 
 @pytest.mark.parametrize("variant", sorted(VARIANTS))

@@ -351,11 +351,34 @@ def verdicts_markdown(plan: Plan, result: dict) -> str:
         cells.append(f"**{row['overall']}**")
         cells += [row.get("by_variant", {}).get(v, "-") for v in variants]
         lines.append("| " + " | ".join(str(c) for c in cells) + " |")
-    early = result["cases"].get(f"{plan.variant_pantograph}/reference", {}).get("earliest")
-    if early:
-        lines += ["", "The earliest measures (commit 7e22e13) on the pre-sags "
-                  f"{', '.join(f'{p:g}' for p in plan.measures['earliest']['presags_per_mille'] if p in plan.presags)}"
-                  f" per mille, pantograph {plan.variant_pantograph}:", "",
-                  "| finding | holds | numbers |", "|---|---|---|"]
-        lines += [f"| {e['id']} | {e['holds']} | {e['numbers']} |" for e in early]
+    # how each verdict came about: at how many of the speeds (or classes) it is judged on each
+    # finding was established (h), contradicted (d) or within the paired scatter (u)
+    keys = [f"{p}/reference" for p in pans] + [f"{plan.variant_pantograph}/{v}" for v in variants
+                                               if f"{plan.variant_pantograph}/{v}" in result["cases"]]
+    lines += ["", "Per speed (or class) judged: holds / differs / undecided", "",
+              "| finding | " + " | ".join(k.replace("/", ", ") for k in keys) + " |",
+              "|" + "---|" * (len(keys) + 1)]
+    for i in result["table"]:
+        cells = []
+        for k in keys:
+            f = next((f for f in result["cases"][k]["verdicts"] if f["id"] == i), None)
+            per = [q["verdict"] for q in (f or {}).get("per", [])]
+            cells.append(f"{per.count(HOLDS)} / {per.count(DIFFERS)} / {per.count(UNDECIDED)}"
+                         if per else "-")
+        lines.append(f"| {names.get(i, i)} | " + " | ".join(cells) + " |")
+    early = {p: result["cases"][f"{p}/reference"].get("earliest") or [] for p in pans}
+    if any(early.values()):
+        subset = [p for p in plan.measures["earliest"]["presags_per_mille"] if p in plan.presags]
+        ids = list(dict.fromkeys(e["id"] for rows in early.values() for e in rows))
+        lines += ["", f"The earliest measures (commit {plan.measures['earliest'].get('commit', '?')}: "
+                  "relative spread, end points) on the pre-sags "
+                  f"{', '.join(f'{p:g}' for p in subset)} per mille, beside the verdicts above "
+                  "(holds: True / False; the numbers in verdicts.json):", "",
+                  "| finding | " + " | ".join(pans) + " |", "|" + "---|" * (len(pans) + 1)]
+        for i in ids:
+            got = {p: next((e for e in early[p] if e["id"] == i), None) for p in pans}
+            lines.append(f"| {i} | " + " | ".join(
+                "-" if got[p] is None else str(got[p]["holds"]) for p in pans) + " |")
+        lines += ["", "Their numbers:", "", "| finding | pantograph | numbers |", "|---|---|---|"]
+        lines += [f"| {e['id']} | {p} | {e['numbers']} |" for p in pans for e in early[p]]
     return "\n".join(lines) + "\n"
