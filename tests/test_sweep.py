@@ -96,7 +96,7 @@ def test_a_sweep_runs_on_a_dask_scheduler(tmp_path, capsys):
     distributed = pytest.importorskip("distributed")
     path = write_sweep(tmp_path, '"line.presag_per_mille" = [0.0, 0.5]\n')
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster:
+                                  dashboard_address=":0") as cluster:  # any free port
         code = main(["sweep", str(path), "--out", str(tmp_path / "dask"),
                      "--scheduler", cluster.scheduler_address])
     assert code == 0, capsys.readouterr().err
