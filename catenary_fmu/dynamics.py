@@ -99,9 +99,8 @@ class CatenaryState:
     load_f: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def copy(self) -> "CatenaryState":
-        X = self.u.base
-        if (X is not None and X is self.v.base and X is self.a.base and X.ndim == 2
-                and X.shape[0] == 3):  # the rows of one block (the full model's step): keep it
+        X = _block(self)
+        if X is not None:  # the rows of one block (the full model's step): keep it
             u, v, a = X.copy()
         else:
             u, v, a = self.u.copy(), self.v.copy(), self.a.copy()
@@ -124,14 +123,20 @@ class Prediction:
     _parts: tuple
 
 
-def _motion(st: "CatenaryState") -> np.ndarray:
-    """The state's u, v, a as the rows of one (3, n) array: the block they are views of when the
-    step made them (no copy), else stacked."""
+def _block(st: "CatenaryState") -> np.ndarray | None:
+    """The contiguous (3, n) block whose rows are the state's u, v, a (as the full model's step
+    makes them), or None."""
     X = st.u.base
     if (X is not None and X is st.v.base and X is st.a.base and X.shape == (3, st.u.size)
             and X.flags.c_contiguous):
         return X
-    return np.stack([st.u, st.v, st.a])
+    return None
+
+
+def _motion(st: "CatenaryState") -> np.ndarray:
+    """The state's u, v, a as the rows of one (3, n) array: its block (no copy), else stacked."""
+    X = _block(st)
+    return np.stack([st.u, st.v, st.a]) if X is None else X
 
 
 def _same_motion(a: "CatenaryState", b: "CatenaryState") -> bool:
@@ -178,10 +183,10 @@ class _Operator:
     d_slack: np.ndarray  # (1 - a_f) beta dt^2 k_d: the Woodbury weights
     c_m: float  # S = c_m M + c_k K
     c_k: float
-    # S^-1 e_j for the load wire's reduced DOFs j (columns in the order of _cw_cols), or None
+    predictors: np.ndarray  # (5, 3): see CatenaryDynamics._predictors
+    # S^-1 e_j for the load wire's reduced DOFs j (columns in the order of _cw_dofs), or None
     # when they exceed the memory budget (then each step solves for its unit loads)
     W: np.ndarray | None = None
-    predictors: np.ndarray | None = None  # (5, 3): see CatenaryDynamics._predictors
     slack_tables: dict = field(default_factory=dict)  # per slack set: see _slack_tables
 
 
@@ -291,19 +296,22 @@ class CatenaryDynamics:
         c_k x_m / c_m - u_c - beta v_c of the step's one sparse product, x_m / c_m and u_c
         (x_m = a_m a + alpha v_c; u_c, v_c the alpha-level predictors)."""
         am, af, g, b = self.am, self.af, self.gamma, self.nb
-        u_hat = np.array([1.0, dt, dt * dt * (0.5 - b)])
-        v_hat = np.array([0.0, 1.0, dt * (1 - g)])
-        u, v = np.eye(3)[0], np.eye(3)[1]
+        u, v, a = np.eye(3)  # the state's rows
+        u_hat = u + dt * v + dt * dt * (0.5 - b) * a
+        v_hat = v + dt * (1 - g) * a
         u_c = (1 - af) * u_hat + af * u
         v_c = (1 - af) * v_hat + af * v
-        x_m = am * np.eye(3)[2] + self.alpha * v_c
+        x_m = am * a + self.alpha * v_c
         arg = (c_k / c_m) * x_m - (u_c + self.beta * v_c)
         return np.array([u_hat, v_hat, arg, x_m / c_m, u_c])
 
     def load_vector(self, x: np.ndarray, f: np.ndarray) -> np.ndarray:
         """Vertical point forces f (upwards) at positions x on the contact wire, spread by the
         element shape functions, as a reduced vector."""
-        out = np.zeros(self.n_dofs)
+        return self._add_loads(np.zeros(self.n_dofs), x, f)
+
+    def _add_loads(self, out: np.ndarray, x, f) -> np.ndarray:
+        """`out` (a reduced vector) plus the point forces f at x, spread as in load_vector."""
         e, coef = self._locate(x)
         idx = self._cw_red[e]
         vals = coef * np.asarray(f, float)[:, None]
@@ -508,10 +516,7 @@ class CatenaryDynamics:
         # that argument, row 3 x_m / c_m)
         rhs = self.K @ P[2]
         if x0.size:
-            e, coef = self._locate(x0)
-            idx = self._cw_red[e]
-            keep = idx >= 0
-            np.add.at(rhs, idx[keep], (coef * (af * f0)[:, None])[keep])
+            self._add_loads(rhs, x0, af * f0)
         n_l = int(loaded.sum())
         if op.W is None:
             cols = np.empty((self.n_dofs, 1 + n_l), order="F")
@@ -603,15 +608,15 @@ class CatenaryDynamics:
         return out
 
     def _slack_tables(self, op: _Operator, slack: np.ndarray):
-        """(indices, S^-1 B_s, (diag(1/w_s) - B_s^T S^-1 B_s)^-1) of a set of slack droppers,
-        cached per set: the set changes only every few steps."""
+        """(indices, Z_s = S^-1 B_s, (diag(1/w_s) - B_s^T Z_s)^-1, B_s^T Z_s) of a set of slack
+        droppers, cached per set: the set changes only every few steps."""
         key = slack.tobytes()
         hit = op.slack_tables.get(key)
         if hit is None:
             idx = np.nonzero(slack)[0]
-            small = np.diag(1.0 / op.d_slack[idx]) - op.BtZ[np.ix_(idx, idx)]
-            hit = (idx, np.asfortranarray(op.Z[:, idx]), np.linalg.inv(small),
-                   op.BtZ[np.ix_(idx, idx)])
+            BtZs = op.BtZ[np.ix_(idx, idx)]
+            hit = (idx, np.asfortranarray(op.Z[:, idx]),
+                   np.linalg.inv(np.diag(1.0 / op.d_slack[idx]) - BtZs), BtZs)
             if len(op.slack_tables) >= 64:
                 op.slack_tables.clear()
             op.slack_tables[key] = hit

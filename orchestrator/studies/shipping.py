@@ -70,24 +70,35 @@ class FmuSet:
             os.replace(tmp, target)
 
 
+def _point_inputs(base: Path, data: dict) -> tuple[Path | None, list[tuple[int, dict, Path]]]:
+    """The files a point's scenario data names besides itself, as paths beside `base`: its line
+    file (None for a preset) and its vendor FMUs as (pantograph index, its section, path)."""
+    def beside(name: str) -> Path:
+        path = Path(name)
+        return path if path.is_absolute() else base.parent / path
+
+    line = data.get("line")
+    line_file = (beside(line["file"]) if isinstance(line, dict) and isinstance(line.get("file"), str)
+                 else None)
+    pans = data.get("pantograph", [])
+    vendors = [(k, pan, beside(pan["fmu"]))
+               for k, pan in enumerate([pans] if isinstance(pans, dict) else pans)
+               if isinstance(pan, dict) and isinstance(pan.get("fmu"), str) and pan["fmu"]]
+    return line_file, vendors
+
+
 def ship_point(base: Path, overrides: Sequence[str], fmus: FmuSet) -> ShippedRun:
     """The point as data: the base scenario's data with the overrides applied, its line file(s)
     read, its vendor FMUs added to `fmus` and named by reference."""
     base = Path(base).resolve()
     data = apply_overrides(read_scenario_data(base), overrides)
+    line_file, pans = _point_inputs(base, data)
     files: dict[str, bytes] = {}
-    line = data.get("line")
-    if isinstance(line, dict) and isinstance(line.get("file"), str):
-        path = Path(line["file"])
-        path = path if path.is_absolute() else base.parent / path
-        files, name = line_bundle(path)
-        line["file"] = name
+    if line_file is not None:
+        files, data["line"]["file"] = line_bundle(line_file)
     vendors = {}
-    pans = data.get("pantograph", [])
-    for k, pan in enumerate([pans] if isinstance(pans, dict) else pans):
-        if isinstance(pan, dict) and isinstance(pan.get("fmu"), str) and pan["fmu"]:
-            path = Path(pan["fmu"])
-            vendors[k] = pan["fmu"] = fmus.add(path if path.is_absolute() else base.parent / path)
+    for k, pan, path in pans:
+        vendors[k] = pan["fmu"] = fmus.add(path)
     return ShippedRun(str(base), tuple(overrides), data, files, vendors)
 
 
@@ -112,25 +123,19 @@ def point_files(base: Path, overrides: Sequence[str]) -> list[tuple[str, str]]:
         data = apply_overrides(read_scenario_data(base), overrides)
     except Exception:  # noqa: BLE001 - the run itself reports a bad scenario
         return []
+    line_file, pans = _point_inputs(base, data)
     out = []
-    line = data.get("line")
-    if isinstance(line, dict) and isinstance(line.get("file"), str):
-        path = Path(line["file"])
-        path = path if path.is_absolute() else base.parent / path
+    if line_file is not None:
         try:
-            files = line_bundle(path)[0]
+            files = line_bundle(line_file)[0]
         except OSError:
             files = {}
         out += [(f"line:{name}", hashlib.sha256(b).hexdigest()) for name, b in sorted(files.items())]
-    pans = data.get("pantograph", [])
-    for k, pan in enumerate([pans] if isinstance(pans, dict) else pans):
-        if isinstance(pan, dict) and isinstance(pan.get("fmu"), str) and pan["fmu"]:
-            path = Path(pan["fmu"])
-            path = path if path.is_absolute() else base.parent / path
-            try:
-                out.append((f"fmu:{k}", file_digest(path)))
-            except OSError:
-                pass
+    for k, _, path in pans:
+        try:
+            out.append((f"fmu:{k}", file_digest(path)))
+        except OSError:
+            pass
     return out
 
 
