@@ -97,6 +97,9 @@ class CatenaryState:
     slack: np.ndarray
     load_x: np.ndarray = field(default_factory=lambda: np.zeros(0))
     load_f: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    # the windowed model's window (first and last fine span) the vectors are coordinates of;
+    # empty for the other models (catenary_fmu/window.py)
+    window: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
 
     def copy(self) -> "CatenaryState":
         X = _block(self)
@@ -106,7 +109,8 @@ class CatenaryState:
             u, v, a = self.u.copy(), self.v.copy(), self.a.copy()
         return CatenaryState(time=self.time, u=u, v=v, a=a,
                              slack=self.slack.copy(), load_x=np.array(self.load_x, float),
-                             load_f=np.array(self.load_f, float))
+                             load_f=np.array(self.load_f, float),
+                             window=np.array(self.window, int))
 
 
 @dataclass(frozen=True)
@@ -146,6 +150,22 @@ def _same_motion(a: "CatenaryState", b: "CatenaryState") -> bool:
             and np.array_equal(a.a, b.a))
 
 
+def _gather(B: sp.csc_matrix) -> tuple[np.ndarray, np.ndarray]:
+    """The columns of a sparse matrix as padded (columns, width) index and value arrays (padding:
+    index 0, value 0), so that B^T y is one gather and one row sum."""
+    B = sp.csc_matrix(B)
+    B.sort_indices()
+    counts = np.diff(B.indptr)
+    width = int(counts.max(initial=0))
+    idx = np.zeros((B.shape[1], width), dtype=np.intp)
+    val = np.zeros((B.shape[1], width))
+    pos = np.arange(B.nnz) - np.repeat(B.indptr[:-1], counts)
+    col = np.repeat(np.arange(B.shape[1]), counts)
+    idx[col, pos] = B.indices
+    val[col, pos] = B.data
+    return idx, val
+
+
 class BandedCholesky:
     """Cholesky factor of a symmetric positive definite banded sparse matrix (LAPACK dpbtrf /
     dpbtrs). The interleaved node numbering of catenary.py keeps the half-bandwidth at about three
@@ -172,6 +192,30 @@ class BandedCholesky:
         return x
 
 
+class _Columns:
+    """Columns S^-1 r_j of a fixed set of right-hand sides r_j, solved all at once (eager) or
+    the first time each is asked for (lazy: a windowed model reads only the columns where its
+    loads go and of the droppers that slacken)."""
+
+    def __init__(self, lu: "BandedCholesky", rhs, n: int, m: int, eager: bool):
+        self._lu, self._rhs = lu, rhs  # rhs(j) -> (n, len(j)) dense right-hand sides
+        self.A = np.zeros((n, m), order="F")
+        self._done = np.zeros(m, bool)
+        if eager and m:
+            self.A[:] = lu.solve(rhs(np.arange(m)))
+            self._done[:] = True
+
+    def cols(self, j) -> np.ndarray:
+        """The columns j, (n, len(j))."""
+        j = np.asarray(j)
+        todo = j[~self._done[j]]
+        if todo.size:
+            todo = np.unique(todo)
+            self.A[:, todo] = self._lu.solve(self._rhs(todo))
+            self._done[todo] = True
+        return self.A[:, j]
+
+
 @dataclass
 class _Operator:
     """Everything that depends on the step length: the factorised S and S^-1 B."""
@@ -186,48 +230,97 @@ class _Operator:
     predictors: np.ndarray  # (5, 3): see CatenaryDynamics._predictors
     # S^-1 e_j for the load wire's reduced DOFs j (columns in the order of _cw_dofs), or None
     # when they exceed the memory budget (then each step solves for its unit loads)
-    W: np.ndarray | None = None
+    W: _Columns | None = None
     slack_tables: dict = field(default_factory=dict)  # per slack set: see _slack_tables
+    Zc: _Columns | None = None  # S^-1 b_d column by column (lazy models; Z, BtZ then None)
 
 
-class CatenaryDynamics:
-    def __init__(self, setup: DynamicSetup, options: DynamicsOptions = DynamicsOptions()):
-        self.setup = setup
-        self.options = options
+@dataclass(frozen=True)
+class FineSystem:
+    """The structure's linear system at the static state, over its free DOFs: what every model
+    of the same setup reads (a window of it among them, catenary_fmu/window.py)."""
+
+    free: np.ndarray  # the free full DOFs
+    red: np.ndarray  # full DOF -> index among the free ones (-1: fixed)
+    K: sp.csr_matrix
+    M: sp.csr_matrix
+    B: sp.csc_matrix  # the droppers' unit elongation vectors b_d (free DOFs x droppers)
+    k_d: np.ndarray
+    N0: np.ndarray
+    axial: dict
+    b_idx: np.ndarray  # B's columns as gather arrays: b_d.y = sum(y[b_idx[d]] * b_val[d])
+    b_val: np.ndarray
+
+    @classmethod
+    def of(cls, setup: DynamicSetup) -> "FineSystem":
         s = setup.structure
-        self._s = s
         N = s.n_dofs
-        self.free = np.setdiff1d(np.arange(N), s.fixed_dofs)
-        self._red = np.full(N, -1)
-        self._red[self.free] = np.arange(self.free.size)
+        free = np.setdiff1d(np.arange(N), s.fixed_dofs)
+        red = np.full(N, -1)
+        red[free] = np.arange(free.size)
         asm = s.assemble(setup.q, setup.L0, tangent=True)
-        self.K = asm.K.tocsr()[self.free][:, self.free].tocsr()
-        self.M = s.mass_matrix(setup.L0).tocsr()[self.free][:, self.free].tocsr()
-        self.alpha, self.beta = setup.alpha_per_s, setup.beta_s
-        # droppers: unit elongation vectors b_d (reduced), axial stiffness k_d, static force N0_d
+        K = asm.K.tocsr()[free][:, free].tocsr()
+        M = s.mass_matrix(setup.L0).tocsr()[free][:, free].tocsr()
         dr = s.droppers
         d = s.dim
-        top = self._red[s.pos_dof(dr.top[:, None], np.arange(d))]
-        bot = self._red[s.pos_dof(dr.bottom[:, None], np.arange(d))]
+        top = red[s.pos_dof(dr.top[:, None], np.arange(d))]
+        bot = red[s.pos_dof(dr.bottom[:, None], np.arange(d))]
         r_top = setup.q[s.pos_dof(dr.top[:, None], np.arange(d))]
         r_bot = setup.q[s.pos_dof(dr.bottom[:, None], np.arange(d))]
         delta = r_top - r_bot
         n_vec = delta / np.linalg.norm(delta, axis=1)[:, None]
         L0 = setup.L0[s.length_slices()["droppers"]]
-        self.k_d = dr.EA / L0 if dr.EA is not None else np.full(dr.count, float(dr.stiffness))
-        self.N0 = asm.axial["droppers"].copy()
-        self._axial = asm.axial  # element forces at the static state (the fast path reads them)
+        k_d = dr.EA / L0 if dr.EA is not None else np.full(dr.count, float(dr.stiffness))
         rows = np.concatenate([top, bot], axis=1).ravel()
         vals = np.concatenate([n_vec, -n_vec], axis=1).ravel()
         cols = np.repeat(np.arange(dr.count), 2 * d)
         keep = rows >= 0
-        self.B = sp.csc_matrix((vals[keep], (rows[keep], cols[keep])),
-                               shape=(self.free.size, dr.count))
+        B = sp.csc_matrix((vals[keep], (rows[keep], cols[keep])), shape=(free.size, dr.count))
+        rows, vals = rows.reshape(dr.count, 2 * d), vals.reshape(dr.count, 2 * d)
+        return cls(free=free, red=red, K=K, M=M, B=B, k_d=k_d,
+                   N0=asm.axial["droppers"].copy(), axial=asm.axial,
+                   b_idx=np.where(rows >= 0, rows, 0), b_val=np.where(rows >= 0, vals, 0.0))
+
+
+@dataclass(frozen=True)
+class Basis:
+    """Coordinates of a model reduced from the fine system: u_free = T xi, each coordinate one
+    of the free DOFs (`dofs`, full numbering; T is the identity on their rows), the others
+    interpolated from them (catenary_fmu/window.py)."""
+
+    dofs: np.ndarray  # the full DOFs that are the coordinates, in order
+    T: sp.csr_matrix  # (free DOFs, coordinates)
+
+
+class CatenaryDynamics:
+    def __init__(self, setup: DynamicSetup, options: DynamicsOptions = DynamicsOptions(),
+                 fine: FineSystem | None = None, basis: Basis | None = None, lazy: bool = False):
+        self.setup = setup
+        self._lazy = lazy  # solve the unit-load and dropper responses when first needed
+        self.options = options
+        s = setup.structure
+        self._s = s
+        fine = FineSystem.of(setup) if fine is None else fine
+        self.fine = fine
+        d = s.dim
+        if basis is None:
+            self.free, self._red = fine.free, fine.red
+            self.K, self.M, self.B = fine.K, fine.M, fine.B
+            self._b_idx, self._b_val = fine.b_idx, fine.b_val
+        else:
+            self.free = basis.dofs
+            self._red = np.full(s.n_dofs, -1)
+            self._red[basis.dofs] = np.arange(basis.dofs.size)
+            T = basis.T
+            self.K = (T.T @ fine.K @ T).tocsr()
+            self.M = (T.T @ fine.M @ T).tocsr()
+            self.B = (T.T @ fine.B).tocsc()
+            self._b_idx, self._b_val = _gather(self.B)
+        self.alpha, self.beta = setup.alpha_per_s, setup.beta_s
+        self.k_d = fine.k_d
+        self.N0 = fine.N0.copy()
+        self._axial = fine.axial  # element forces at the static state (the fast path reads them)
         self.Bt = self.B.T.tocsr()
-        # the same vectors as gather/scatter arrays: b_d.y = sum(y[b_idx[d]] * b_val[d])
-        self._b_idx = np.where(rows.reshape(dr.count, 2 * d) >= 0, rows.reshape(dr.count, 2 * d), 0)
-        self._b_val = np.where(rows.reshape(dr.count, 2 * d) >= 0, vals.reshape(dr.count, 2 * d),
-                               0.0)
         # generalised-alpha coefficients (Chung & Hulbert 1993)
         rho = options.rho_inf
         self.am = (2 * rho - 1) / (rho + 1)
@@ -277,15 +370,21 @@ class CatenaryDynamics:
             c_m = (1 - self.am) + (1 - self.af) * self.gamma * dt * self.alpha
             c_k = (1 - self.af) * (self.gamma * dt * self.beta + self.nb * dt * dt)
             lu = BandedCholesky(c_m * self.M + c_k * self.K)
-            Z = lu.solve(self.B.toarray()) if self.B.shape[1] else np.zeros((self.n_dofs, 0))
+            n, cols = self.n_dofs, self._cw_dofs
+            Z = BtZ = Zc = None
+            if self._lazy:
+                Zc = _Columns(lu, lambda j: self.B[:, j].toarray(), n, self.B.shape[1], False)
+            else:
+                Z = lu.solve(self.B.toarray()) if self.B.shape[1] else np.zeros((n, 0))
+                BtZ = self.Bt @ Z
             W = None
-            cols = self._cw_dofs
-            if cols.size and (self.n_dofs * cols.size * 8 / 2**20
-                              <= self.options.load_response_budget_mb):
-                E = np.zeros((self.n_dofs, cols.size), order="F")
-                E[cols, np.arange(cols.size)] = 1.0
-                W = np.asfortranarray(lu.solve(E))
-            op = _Operator(dt=dt, lu=lu, Z=Z, BtZ=self.Bt @ Z,
+            if cols.size and n * cols.size * 8 / 2**20 <= self.options.load_response_budget_mb:
+                def unit(j):
+                    E = np.zeros((n, j.size), order="F")
+                    E[cols[j], np.arange(j.size)] = 1.0
+                    return E
+                W = _Columns(lu, unit, n, cols.size, eager=not self._lazy)
+            op = _Operator(dt=dt, lu=lu, Z=Z, BtZ=BtZ, Zc=Zc,
                            d_slack=(1 - self.af) * self.nb * dt * dt * self.k_d,
                            c_m=c_m, c_k=c_k, W=W, predictors=self._predictors(dt, c_m, c_k))
             self._ops[key] = op
@@ -531,7 +630,7 @@ class CatenaryDynamics:
             jj = self._cw_col[e]
             w = np.where(jj >= 0, (1.0 - af) * coef, 0.0)
             for k in range(n_l):
-                Y[:, k + 1] = op.W[:, np.maximum(jj[k], 0)] @ w[k]
+                Y[:, k + 1] = op.W.cols(np.maximum(jj[k], 0)) @ w[k]
         Y[:, 0] -= P[3]
         out = (P, Y)
         # keyed by the state (identity, or equal motion after a rollback: a master's trial steps
@@ -614,8 +713,12 @@ class CatenaryDynamics:
         hit = op.slack_tables.get(key)
         if hit is None:
             idx = np.nonzero(slack)[0]
-            BtZs = op.BtZ[np.ix_(idx, idx)]
-            hit = (idx, np.asfortranarray(op.Z[:, idx]),
+            if op.Zc is None:
+                Zs, BtZs = op.Z[:, idx], op.BtZ[np.ix_(idx, idx)]
+            else:
+                Zs = op.Zc.cols(idx)
+                BtZs = self.Bt[idx] @ Zs
+            hit = (idx, np.asfortranarray(Zs),
                    np.linalg.inv(np.diag(1.0 / op.d_slack[idx]) - BtZs), BtZs)
             if len(op.slack_tables) >= 64:
                 op.slack_tables.clear()
