@@ -18,12 +18,19 @@ from .catenary import MeshOptions
 from .dynamics import CatenaryDynamics, DynamicsOptions
 from .line import CONTACT_WIRE_SHAPES, LineDefinitionError, load_line
 from .modal import ModalCatenaryDynamics
+from .window import WindowedCatenaryDynamics
 from .statics import form_find
 
 
-MODELS = ("full", "modal")
+MODELS = ("full", "modal", "window")
 # the modal fast path's cut-off: the convergence table in docs/fast_catenary.md
 MODAL_CUTOFF_HZ = 120.0
+# the moving window (window.py): the fine mesh behind the last load and ahead of the first, the
+# middle zone (every second node) beyond it, then the droppers' nodes: the convergence table in
+# docs/fast_catenary.md
+WINDOW_BEHIND_M = 60.0
+WINDOW_AHEAD_M = 60.0
+WINDOW_MID_M = 600.0
 
 
 class CatenaryConfigError(ValueError):
@@ -43,9 +50,13 @@ class CatenaryConfig:
     time_step_s: float = 1e-3
     rho_inf: float = 1.0
     # "full": every finite-element DOF (the reference); "modal": the modes of the taut catenary
-    # below modal_cutoff_hz (modal.py, the fast path; docs/fast_catenary.md)
+    # below modal_cutoff_hz (modal.py; docs/fast_catenary.md); "window": the full mesh in a
+    # window moving with the loads, an element per dropper interval elsewhere (window.py)
     model: str = "full"
     modal_cutoff_hz: float = MODAL_CUTOFF_HZ
+    window_behind_m: float = WINDOW_BEHIND_M
+    window_ahead_m: float = WINDOW_AHEAD_M
+    window_mid_m: float = WINDOW_MID_M
 
     @classmethod
     def from_mapping(cls, config: Mapping[str, Any]) -> "CatenaryConfig":
@@ -89,6 +100,9 @@ class CatenaryConfig:
         for key in ("element_length_m", "time_step_s", "modal_cutoff_hz"):
             if key in values and not values[key] > 0:
                 problems.append(f"{key}: expected a positive value, got {values[key]!r}")
+        for key in ("window_behind_m", "window_ahead_m", "window_mid_m"):
+            if key in values and not values[key] >= 0:
+                problems.append(f"{key}: expected a length >= 0 m, got {values[key]!r}")
         if "rho_inf" in values and not 0 <= values["rho_inf"] <= 1:
             problems.append(f"rho_inf: expected a value in [0, 1], got {values['rho_inf']!r}")
         if problems:
@@ -106,6 +120,10 @@ def create_catenary(config: Mapping[str, Any] | CatenaryConfig) -> CatenaryDynam
     options = DynamicsOptions(time_step_s=cfg.time_step_s, rho_inf=cfg.rho_inf)
     if cfg.model == "modal":
         dyn = ModalCatenaryDynamics.from_statics(statics, options, cutoff_hz=cfg.modal_cutoff_hz)
+    elif cfg.model == "window":
+        dyn = WindowedCatenaryDynamics.from_statics(
+            statics, options, behind_m=cfg.window_behind_m, ahead_m=cfg.window_ahead_m,
+            mid_m=cfg.window_mid_m)
     else:
         dyn = CatenaryDynamics.from_statics(statics, options)
     dyn.info = {
@@ -122,6 +140,8 @@ def create_catenary(config: Mapping[str, Any] | CatenaryConfig) -> CatenaryDynam
         "contact_wire_height_m": line.contact_wire_height_m,
         "config": {f.name: getattr(cfg, f.name) for f in fields(cfg)},
     }
+    if cfg.model == "window":
+        dyn.info["window"] = dyn.stats  # the same dict: moves and coordinates as the run goes
     if cfg.model == "modal":
         dyn.info["modal"] = {"modes": dyn.n_modes, "cutoff_hz": dyn.cutoff_hz,
                              "fe_dofs": dyn.n_fe_dofs, "mode_setup_s": dyn.setup_time_s,

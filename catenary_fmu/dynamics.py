@@ -301,7 +301,7 @@ class CatenaryDynamics:
         s = setup.structure
         self._s = s
         fine = FineSystem.of(setup) if fine is None else fine
-        self.fine = fine
+        self.fine, self.basis = fine, basis
         d = s.dim
         if basis is None:
             self.free, self._red = fine.free, fine.red

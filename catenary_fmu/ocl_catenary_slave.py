@@ -117,8 +117,10 @@ class Catenary(kit.Slave):
                         "outputs (wire_height_free, compliance_j) are made for", unit="s",
                         min=0.0)
         self._parameter(String, "model", "The catenary model: full (the finite-element "
-                        "reference) or modal (the fast path: taut modes below a cut-off, the "
-                        "droppers' release shapes, residual flexibility; docs/fast_catenary.md)")
+                        "reference), modal (taut modes below a cut-off, the droppers' release "
+                        "shapes, residual flexibility) or window (the full mesh in a window "
+                        "moving with the pantographs, coarser elsewhere: a cost that hardly "
+                        "grows with the line); docs/fast_catenary.md")
         self._parameter(String, "contact_wire_shape", "The contact wire between droppers: "
                         "empty (as the line definition says), sagging (its weight where it is: "
                         "a few mm of sag, as a real wire) or straight (its weight carried at the "

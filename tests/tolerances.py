@@ -68,6 +68,13 @@ FAST_STD_REL = 1e-2
 FAST_FORCE_ABS_N = 1.0
 FAST_UPLIFT_ABS_MM = 1.0
 
+# The moving window's interpolation of the coarse part: a cubic field along the contact wire is
+# reproduced exactly by the cubic Hermite interpolation (values of order 1, round-off ~1e-15).
+WINDOW_INTERPOLATION_ABS = 1e-12
+# A window over the whole line: its coordinates are every free DOF in the same order, T the
+# identity, so its step is the full model's (heights of metres, velocities of m/s: round-off).
+WINDOW_WHOLE_LINE_ABS_M = 1e-12
+
 # The modal core's fast step against the step it replaced (modal_reference.py): the same
 # algorithm with its operations grouped and ordered differently, so the two differ by round-off
 # only (measured ~1e-14 m on heights of metres, ~1e-11 N on dropper forces of ~100 N); what

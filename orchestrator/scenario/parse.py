@@ -15,7 +15,8 @@ what was expected (`ScenarioError`).
     [run]         speed_km_h; start_m; one of end_m (where the leading pantograph stops),
                   length_m (the distance it runs) or end_time_s (the run's duration);
                   time_step_s; element_length_m; rho_inf; catenary_model (full: the
-                  finite-element reference, modal: the fast path, docs/fast_catenary.md);
+                  finite-element reference, modal: taut modes, window: the full mesh in a
+                  window moving with the pantographs; docs/fast_catenary.md);
                   algorithm (auto | predicted-implicit | implicit | predicted-explicit |
                   jacobi | gauss-seidel | extrapolation)
     [evaluation]  spans = [5, 6] (1-based, inclusive); cutoff_hz = 20
@@ -81,7 +82,8 @@ _LINE_KEYS = {"preset", "file", "presag_per_mille", "contact_wire_tension_N",
 _RUN_KEYS = {"speed_km_h", "start_m", "end_m", "length_m", "end_time_s", "time_step_s",
              "element_length_m", "rho_inf", "catenary_model",
              "algorithm"}
-CATENARY_MODELS = ("full", "modal")  # the finite-element reference, the fast modal path
+# the finite-element reference, the modal fast path, the full mesh in a moving window
+CATENARY_MODELS = ("full", "modal", "window")
 ALGORITHM_NAMES = ("auto", "predicted-implicit", "implicit", "predicted-explicit", "jacobi",
                    "gauss-seidel", "extrapolation")
 _EVAL_KEYS = {"spans", "cutoff_hz"}
