@@ -1,8 +1,10 @@
-"""Full against modal catenary (issue 12): real-time factors in the direct driver, in one process.
+"""Full against the fast catenaries, modal and moving window (issue 12): real-time factors in the
+direct driver, in one process.
 
-For each line (EN 50318:2002, 10 spans of 60 m, and the same design with 20 and 40 spans,
+For each line (EN 50318:2002, 10 spans of 60 m, and the same design with 20, 40 and 80 spans,
 benchmarks/lines/), the EN 50318 pantograph at 300 km/h from x = 30 m to 570 m (6.48 s simulated,
-1 ms steps, 1 m elements) runs with the full finite-element catenary and with the modal one;
+1 ms steps, 1 m elements) runs with the full finite-element catenary and with each fast one
+(--models, default modal and window);
 printed: set-up time (form-finding, factorisation; for the modal core the modes, computed or read
 from the cache, with how long that took), the coupled run's real-time factor (simulated / wall
 time, set-up excluded) of both and their ratio, the catenary's CPU time per step inside the
@@ -12,7 +14,7 @@ droppers slack than a pantograph does), in CPU microseconds of this process (rob
 jobs on the machine) and as ratios. Pin BLAS to one thread for meaningful figures:
 
     OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 python benchmarks/fast_catenary.py [--spans 10 20 40]
-        [--cutoff HZ] [--no-cache]
+        [--models modal window] [--cutoff HZ] [--no-cache]
 """
 
 import argparse
@@ -52,7 +54,7 @@ def coupled(line: str, extra: dict, speed_km_h: float) -> dict:
     wall = ts.info["wall_time_s"]
     steps = ts.time_s.size - 1
     return {"setup_s": setup, "rtf": sim / wall, "wall_s": wall, "sim_s": sim,
-            "modal": cat.info.get("modal"), "steps": steps,
+            "modal": cat.info.get("modal"), "window": cat.info.get("window"), "steps": steps,
             "catenary_us": spent[0] / steps * 1e6}
 
 
@@ -86,9 +88,23 @@ def core_step_us(line: str, extra: dict, speed_km_h: float, n_steps: int = 1500)
     return (time.process_time() - t0) / n_steps * 1e6
 
 
+def _describe(name: str, run: dict) -> str:
+    if name == "modal":
+        m = run["modal"]
+        return (f"modal: {m['modes']} coordinates (of {m['fe_dofs']} DOFs), modes "
+                f"{m['mode_setup_s']:.2f} s from {m['mode_source'].split(' ')[0]}")
+    if name == "window":
+        w = run["window"]
+        return (f"window: at most {w['coordinates']} coordinates (of {w['fe_dofs']} DOFs), "
+                f"{w['windows_made']} windows made, {w['moves']} moves")
+    return "full"
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--spans", type=int, nargs="+", default=[10, 20, 40])
+    ap.add_argument("--models", nargs="+", choices=("modal", "window"),
+                    default=["modal", "window"], help="fast models run against the full one")
     ap.add_argument("--cutoff", type=float, default=MODAL_CUTOFF_HZ,
                     help=f"modal cut-off frequency, Hz (default {MODAL_CUTOFF_HZ:g})")
     ap.add_argument("--speed", type=float, default=300.0, help="km/h")
@@ -100,33 +116,33 @@ def main():
     print(f"EN 50318 pantograph at {args.speed:g} km/h, x = 30..570 m, 1 ms steps, 1 m elements; "
           f"modal cut-off {args.cutoff:g} Hz; BLAS threads "
           f"{os.environ.get('OPENBLAS_NUM_THREADS', 'unpinned')}")
-    modal = {"model": "modal", "modal_cutoff_hz": args.cutoff}
+    configs = {"full": {}, "modal": {"model": "modal", "modal_cutoff_hz": args.cutoff},
+               "window": {"model": "window"}}
+    names = ["full", *args.models]
     rows = []
     for spans in args.spans:
         line = line_for(spans)
-        full = coupled(line, {}, args.speed)
-        us_full = core_step_us(line, {}, args.speed)
-        fast = coupled(line, modal, args.speed)
-        us_fast = core_step_us(line, modal, args.speed)
-        m = fast["modal"]
-        print(f"\n{spans} spans ({spans * 60} m): full {m['fe_dofs']} DOFs, modal {m['modes']} "
-              f"coordinates")
-        print(f"  set-up: full {full['setup_s']:.2f} s, modal {fast['setup_s']:.2f} s "
-              f"(modes {m['mode_setup_s']:.2f} s from {m['mode_source'].split(' ')[0]})")
-        print(f"  coupled run, real-time factor: full {full['rtf']:.2f}, modal {fast['rtf']:.2f}, "
-              f"ratio {fast['rtf'] / full['rtf']:.1f}")
-        print(f"  catenary's CPU time per step in the coupled run: full "
-              f"{full['catenary_us']:.0f} us, modal {fast['catenary_us']:.0f} us, ratio "
-              f"{full['catenary_us'] / fast['catenary_us']:.1f}")
-        print(f"  catenary core alone per step (prescribed force): full {us_full:.0f} us, modal "
-              f"{us_fast:.0f} us, ratio {us_full / us_fast:.1f}")
-        rows.append((spans, full["rtf"], fast["rtf"], full["catenary_us"], fast["catenary_us"],
-                     us_full, us_fast))
-    print("\nspans  RTF full  RTF modal  ratio | coupled: cat us full  modal  ratio | alone: "
-          "us full  modal  ratio")
-    for spans, rf, rm, cf, cm, uf, um in rows:
-        print(f"{spans:5d}  {rf:8.2f}  {rm:9.2f}  {rm / rf:5.1f} | {cf:16.0f}  {cm:5.0f}  "
-              f"{cf / cm:5.1f} | {uf:13.0f}  {um:5.0f}  {uf / um:5.1f}")
+        print(f"\n{spans} spans ({spans * 60} m)")
+        got = {}
+        for name in names:
+            run = coupled(line, configs[name], args.speed)
+            run["alone_us"] = core_step_us(line, configs[name], args.speed)
+            got[name] = run
+            print(f"  {_describe(name, run)}; set-up {run['setup_s']:.2f} s; coupled real-time "
+                  f"factor {run['rtf']:.2f}, catenary {run['catenary_us']:.0f} us per step in "
+                  f"it; core alone {run['alone_us']:.0f} us per step", flush=True)
+        rows.append((spans, got))
+    head = "spans  " + "  ".join(f"{n:>16}" for n in names)
+    print("\ncoupled real-time factor (ratio to full)\n" + head)
+    for spans, got in rows:
+        f = got["full"]["rtf"]
+        print(f"{spans:5d}  " + "  ".join(f"{got[n]['rtf']:8.2f} ({got[n]['rtf'] / f:4.1f}x)"
+                                          for n in names))
+    print("\ncatenary core alone, us per step (full / fast)\n" + head)
+    for spans, got in rows:
+        f = got["full"]["alone_us"]
+        print(f"{spans:5d}  " + "  ".join(
+            f"{got[n]['alone_us']:8.0f} ({f / got[n]['alone_us']:4.1f}x)" for n in names))
 
 
 if __name__ == "__main__":

@@ -1,4 +1,5 @@
-"""Accuracy of the modal catenary against the full model on the long cases (issue 12).
+"""Accuracy of the fast catenaries (modal, moving window) against the full model on the long
+cases (issue 12).
 
 Runs every case of the acceptance (EN 50318:2002 at 250 and 300 km/h, the two-pantograph train,
 the seed line seed-low/base/high at 200, 300, 360 km/h with pre-sag 0, 0.5, 1.0 per mille, the
@@ -20,7 +21,7 @@ import json
 import time
 from pathlib import Path
 
-from catenary_fmu.core import MODAL_CUTOFF_HZ
+from catenary_fmu.core import MODAL_CUTOFF_HZ, WINDOW_MID_M
 from orchestrator.analysis.evaluation import evaluate
 from orchestrator.cli.progress import progress_printer
 from orchestrator.runs.drivers import run_scenario
@@ -34,6 +35,8 @@ STATS = ("mean", "std", "statistical_max", "statistical_min", "actual_max", "act
 SHORT = {"mean": "mean", "std": "std", "statistical_max": "stat max", "statistical_min": "stat min",
          "actual_max": "act max", "actual_min": "act min", "max_uplift_at_support_mm": "uplift"}
 CONVERGENCE_HZ = (40.0, 50.0, 60.0, 80.0, 100.0, 120.0)
+MID_ZONES_M = (0.0, 150.0, 300.0, 600.0, 900.0)  # the window's middle zone, each side
+WINDOW_CASES = ("seed-low 200 km/h pre-sag 0", "en50318-2002 40 spans 300 km/h")
 
 
 def cases() -> list[tuple[str, dict]]:
@@ -65,7 +68,7 @@ def run(data: dict, extra: dict, label: str = "run") -> dict:
     metrics = evaluate(ts, sc.evaluation_spans, sc.cutoff_hz, sc.speed_m_s)
     return {"stats": [{k: m[k] for k in STATS} for m in metrics],
             "wall_s": ts.info["wall_time_s"], "total_s": total, "sim_s": float(ts.time_s[-1]),
-            "modal": ts.info["catenary"].get("modal")}
+            "modal": ts.info["catenary"].get("modal"), "window": ts.info["catenary"].get("window")}
 
 
 def verdict(full: dict, fast: dict) -> tuple[bool, dict]:
@@ -82,14 +85,14 @@ def verdict(full: dict, fast: dict) -> tuple[bool, dict]:
     return ok, diffs
 
 
-def accuracy_table(results: dict) -> str:
+def accuracy_table(results: dict, model: str = "modal") -> str:
     head = ("| case | pantograph | " + " | ".join(f"{SHORT[k]} full" for k in STATS[:2])
             + " | " + " | ".join(f"d {SHORT[k]}" for k in STATS) + " | within |")
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for name, r in results.items():
-        if "full" not in r or "modal" not in r:
+        if "full" not in r or model not in r:
             continue
-        for k, (a, b) in enumerate(zip(r["full"]["stats"], r["modal"]["stats"])):
+        for k, (a, b) in enumerate(zip(r["full"]["stats"], r[model]["stats"])):
             ok, d = verdict(a, b)
             cells = [f"{a['mean']:.1f}", f"{a['std']:.2f}"]
             cells += [f"{d[s]:+.2f}" if s != "std" else f"{d[s]:+.3f} ({100 * d[s] / a[s]:+.2f} %)"
@@ -110,9 +113,27 @@ def convergence_table(conv: dict, full: dict) -> str:
     return "\n".join(lines)
 
 
-def write_doc(results, conv):
+def window_convergence_table(conv: dict, results: dict) -> str:
+    lines = ["| case | middle zone (m) | coordinates | " + " | ".join(f"d {SHORT[k]}" for k in STATS)
+             + " | within |", "|" + "---|" * (len(STATS) + 4)]
+    for name, runs in conv.items():
+        full = results.get(name, {}).get("full")
+        if not full:
+            continue
+        for mid, r in sorted(runs.items(), key=lambda kv: float(kv[0])):
+            ok, d = verdict(full["stats"][0], r["stats"][0])
+            lines.append(f"| {name} | {float(mid):g} | {r['window']['coordinates']:,} | "
+                         + " | ".join(f"{d[s]:+.3f}" for s in STATS)
+                         + f" | {'yes' if ok else 'no'} |")
+    return "\n".join(lines)
+
+
+def write_doc(results, conv, wconv=None):
     text = DOC.read_text() if DOC.exists() else ""
-    blocks = {"ACCURACY": accuracy_table(results)}
+    blocks = {"ACCURACY": accuracy_table(results),
+              "WINDOW_ACCURACY": accuracy_table(results, "window")}
+    if wconv:
+        blocks["WINDOW_CONVERGENCE"] = window_convergence_table(wconv, results)
     full300 = results.get("en50318-2002-300", {}).get("full")
     if conv and full300:
         blocks["CONVERGENCE"] = convergence_table(conv, full300)
@@ -126,6 +147,8 @@ def write_doc(results, conv):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--model", choices=("modal", "window"), default="modal",
+                    help="the fast catenary compared with the full one")
     ap.add_argument("--only", nargs="*", default=None, help="case names (substrings)")
     ap.add_argument("--skip-convergence", action="store_true")
     ap.add_argument("--skip-accuracy", action="store_true")
@@ -136,11 +159,14 @@ def main():
     data = json.loads(DATA.read_text()) if DATA.exists() else {}
     results = data.setdefault("cases", {})
     conv = data.setdefault("convergence", {})
+    wconv = data.setdefault("window_convergence", {})
     data["modal_cutoff_hz"] = MODAL_CUTOFF_HZ
+    data["window_mid_m"] = WINDOW_MID_M  # the default
+    model = args.model
 
     def save():
         DATA.write_text(json.dumps(data, indent=1))
-        write_doc(results, conv)
+        write_doc(results, conv, wconv)
 
     todo = [] if args.skip_accuracy else cases()
     if args.only:
@@ -153,13 +179,24 @@ def main():
             print(f"{name}: full {r['full']['wall_s']:.1f} s", flush=True)
             save()
             continue
-        r["modal"] = run(d, {"model": "modal"}, f"case {i}/{len(todo)} {name}: modal")
-        ok = all(verdict(a, b)[0] for a, b in zip(r["full"]["stats"], r["modal"]["stats"]))
-        print(f"{name}: full {r['full']['wall_s']:.1f} s, modal {r['modal']['wall_s']:.1f} s "
-              f"(+{r['modal']['total_s'] - r['modal']['wall_s']:.1f} s set-up), "
+        r[model] = run(d, {"model": model}, f"case {i}/{len(todo)} {name}: {model}")
+        ok = all(verdict(a, b)[0] for a, b in zip(r["full"]["stats"], r[model]["stats"]))
+        print(f"{name}: full {r['full']['wall_s']:.1f} s, {model} {r[model]['wall_s']:.1f} s "
+              f"(+{r[model]['total_s'] - r[model]['wall_s']:.1f} s set-up), "
               f"{'within' if ok else 'NOT within'}", flush=True)
         save()
-    if not args.skip_convergence:
+    if not args.skip_convergence and model == "window":
+        every = dict(cases())
+        for name in WINDOW_CASES:
+            r = results.setdefault(name, {})
+            if "full" not in r:
+                r["full"] = run(every[name], {}, f"convergence: {name}: full")
+            for mid in MID_ZONES_M:
+                wconv.setdefault(name, {})[str(mid)] = run(
+                    every[name], {"model": "window", "window_mid_m": mid},
+                    f"convergence: {name}: window, middle zone {mid:g} m")
+                save()
+    elif not args.skip_convergence:
         d = dict(cases())["en50318-2002-300"]
         r = results.setdefault("en50318-2002-300", {})
         if "full" not in r:
