@@ -292,3 +292,32 @@ def test_the_implicit_scheme_matches_predicted_implicit_with_two_pantographs(run
         column = f"contact_force_{k}_N"
         assert np.max(np.abs(series["implicit"][column] - series["predicted-implicit"][column])
                       ) < IMPLICIT_SCHEMES_AGREE_N
+
+
+def test_the_catenary_fmu_follows_a_line_with_more_supports_than_its_default(tmp_path):
+    """A 40-span line (41 supports) through the FMUs: Catenary.fmu is built with a channel for
+    every support (the default build has 32), so the uplift at supports 33-41 is reported; the
+    window catenary through fmpy on the way."""
+    line = tmp_path / "long.toml"
+    line.write_text('[line]\nextends = "en50318-2002"\nname = "long-40"\n[spans]\ncount = 40\n'
+                    '[sources]\n"spans.count" = "chosen: a line longer than 32 supports"\n',
+                    encoding="utf-8")
+    text = short_scenario(tmp_path).read_text(encoding="utf-8")
+    for old, new in (('preset = "en50318-2002"\n', f'file = "{line.as_posix()}"\n', ),
+                     ("start_m = 55.0", "start_m = 2215.0"), ("end_m = 121.0", "end_m = 2281.0"),
+                     ("spans = [2, 2]", "spans = [38, 38]")):
+        assert old in text, old
+        text = text.replace(old, new, 1)
+    scenario = tmp_path / "long-40.toml"
+    scenario.write_text(text, encoding="utf-8")
+    out, fmus = tmp_path / "out", tmp_path / "fmus"
+    code, _, stderr = ocl_run(scenario, "--driver", "fmu", "--out", out, "--fmu-dir", fmus,
+                              "--set", 'run.catenary_model="window"')
+    assert code == 0, stderr
+    record = json.loads((out / "run.json").read_text())
+    assert record["fmus"]["Catenary"]["build_record"]["supports"] >= 41
+    df = frame(out)
+    assert "support_41_uplift_m" in df.columns
+    assert df["support_38_uplift_m"].abs().max() > 1e-3  # the pantograph passed it
+    m = json.loads((out / "metrics.json").read_text())["pantographs"][0]
+    assert m["max_uplift_at_support_mm"] > 1.0

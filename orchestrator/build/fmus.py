@@ -90,10 +90,11 @@ SPECS = {
 }
 DEFAULT_MODELS = ("Catenary", "Pantograph", "Train")
 DEFAULT_EVENTS = 4  # speed-event slots of Train.fmu
+DEFAULT_SUPPORTS = 32  # support channels of Catenary.fmu (more when a run's line has more)
 
 
 # -- public interface ---------------------------------------------------------------------------
-def build_fmus(out_dir: str | os.PathLike, slots: int = 2, supports: int = 32,
+def build_fmus(out_dir: str | os.PathLike, slots: int = 2, supports: int = DEFAULT_SUPPORTS,
                events: int = DEFAULT_EVENTS, models=None) -> dict[str, Path]:
     """Build Catenary.fmu (`slots` pantograph slots, `supports` support channels),
     Pantograph.fmu and Train.fmu (`slots` pantographs, `events` speed-event slots) into

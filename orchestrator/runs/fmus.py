@@ -10,7 +10,8 @@ import os
 from pathlib import Path
 from typing import Mapping
 
-from ..build.fmus import DEFAULT_EVENTS, build_fmus, fmu_is_stale, read_build_record
+from ..build.fmus import (DEFAULT_EVENTS, DEFAULT_SUPPORTS, build_fmus, fmu_is_stale,
+                          read_build_record)
 
 log = logging.getLogger(__name__)
 
@@ -29,7 +30,7 @@ def fmu_dir(explicit: str | os.PathLike | None = None) -> Path:
 
 
 def stale_reasons(folder: Path, n_pantographs: int, models=MODELS,
-                  n_speed_events: int = 0) -> list[str]:
+                  n_speed_events: int = 0, n_supports: int = 0) -> list[str]:
     """Why the FMUs in folder must be (re)built; empty when they are current."""
     reasons = []
     for model in models:
@@ -37,21 +38,24 @@ def stale_reasons(folder: Path, n_pantographs: int, models=MODELS,
         if not path.exists():
             reasons.append(f"{path.name} is missing")
         elif fmu_is_stale(path, min_slots=n_pantographs if model in ("Catenary", "Train")
-                          else None, min_events=n_speed_events):
-            reasons.append(f"{path.name} is stale (other sources or builder, too few slots, or "
-                           "not built by ocl-cosim)")
+                          else None, min_events=n_speed_events,
+                          min_supports=n_supports or None):
+            reasons.append(f"{path.name} is stale (other sources or builder, too few slots or "
+                           "support channels for the run, or not built by ocl-cosim)")
     return reasons
 
 
 def prepare_fmus(folder: Path, n_pantographs: int, say=log.info, models=MODELS,
-                 n_speed_events: int = 0) -> dict[str, Path]:
+                 n_speed_events: int = 0, n_supports: int = 0) -> dict[str, Path]:
     """Our FMUs `models` (Catenary.fmu and Pantograph.fmu unless asked; "Train" for an SSP
-    export, with room for `n_speed_events`) in folder, built first if missing or stale. Raises
-    build.fmus.FmuBuildError."""
-    reasons = stale_reasons(folder, n_pantographs, models, n_speed_events)
+    export, with room for `n_speed_events`) in folder, built first if missing or stale; the
+    catenary with a support channel for each of the line's `n_supports` supports (the default
+    count when it has fewer). Raises build.fmus.FmuBuildError."""
+    reasons = stale_reasons(folder, n_pantographs, models, n_speed_events, n_supports)
     if reasons:
         say(f"building FMUs into {folder}: {'; '.join(reasons)}")
         return build_fmus(folder, slots=max(2, n_pantographs),
+                          supports=max(DEFAULT_SUPPORTS, n_supports),
                           events=max(DEFAULT_EVENTS, n_speed_events), models=models)
     return {model: folder / f"{model}.fmu" for model in models}
 

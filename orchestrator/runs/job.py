@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from ..scenario import Scenario, load_run_scenario
+from ..scenario.checks import support_count
 from .drivers import run_scenario
 from .fmus import fmu_dir as default_fmu_dir
 from .fmus import fmu_record, prepare_fmus
@@ -62,7 +63,8 @@ class Job:
         try:
             fmus = None
             if driver in ("fmu", "in-process"):
-                fmus = prepare_fmus(default_fmu_dir(fmu_folder), len(s.pantographs), say=say)
+                fmus = prepare_fmus(default_fmu_dir(fmu_folder), len(s.pantographs), say=say,
+                                    n_supports=support_count(s))
                 record["fmus"] = fmu_record(fmus)
             t0 = time.perf_counter()
             outcome = run_scenario(s, driver, fmus, progress, stop)

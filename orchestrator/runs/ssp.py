@@ -47,6 +47,7 @@ from xml.etree import ElementTree as ET
 
 from ..master.schedule import schedule_of
 from ..problems import InputProblem
+from ..scenario.checks import support_count
 from ..scenario.events import SpeedEvent, UpliftEvent
 from ..slaves.interface import read_interface
 from ..slaves.mapped import MappingError, check_mappings
@@ -543,6 +544,7 @@ def export_scenario(scenario, fmu_folder: Path, out: Path, coupling: str = "held
         raise ExportError("the scenario cannot be exported as SSP:\n  - "
                           + "\n  - ".join(problems))
     fmus = prepare_fmus(Path(fmu_folder), len(scenario.pantographs), say=say,
-                        models=("Catenary", "Pantograph", "Train"), n_speed_events=n_events)
+                        models=("Catenary", "Pantograph", "Train"), n_speed_events=n_events,
+                        n_supports=support_count(scenario))
     return export_ssp(scenario, fmus, out, start=static_start(scenario, fmus),
                       coupling=coupling)

@@ -18,11 +18,22 @@ from .parse import Scenario
 WAVE_SPEED_WARNING = 0.7
 
 
-def check_models(scenario: Scenario) -> tuple[list[str], list[str]]:
-    problems, warnings = [], []
+def _line_check(scenario: Scenario) -> tuple[list[str], dict]:
+    """The catenary core's check of the scenario's line: (problems, line facts)."""
     cat = dict(scenario.catenary)
     cat.setdefault("time_step_s", scenario.time_step_s)
-    found, line = check("catenary", cat)
+    return check("catenary", cat)
+
+
+def support_count(scenario: Scenario) -> int:
+    """How many supports the scenario's line has (0 if its line cannot be read): the support
+    channels Catenary.fmu needs for the run."""
+    return len(_line_check(scenario)[1].get("support_x_m", ()))
+
+
+def check_models(scenario: Scenario) -> tuple[list[str], list[str]]:
+    problems, warnings = [], []
+    found, line = _line_check(scenario)
     problems += [f"[line]: {p}".replace(":\n  - ", ": ").replace("\n  - ", "; ") for p in found]
     for k, pan in enumerate(scenario.pantographs):
         if "fmu" not in pan:

@@ -44,6 +44,7 @@ from ..analysis.quantities import QUANTITIES
 from ..problems import InputProblem
 from ..runs.fmus import fmu_dir, prepare_fmus
 from ..scenario import ScenarioError, SetError, load_run_scenario
+from ..scenario.checks import support_count
 from .shipping import point_files
 from .workers import PoolError, run_pool
 
@@ -169,8 +170,10 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, scheduler: st
         f"{len(todo)} to run" + (f" ({retried} failed before, run again)" if retried else ""))
     fmus = None
     if todo and sweep.driver in ("fmu", "in-process"):
-        n_pans = max(len(load_run_scenario(sweep.base, o)[0].pantographs) for o, _ in todo)
-        fmus = {k: str(v) for k, v in prepare_fmus(fmu_dir(), n_pans, say=say).items()}
+        scenarios = [load_run_scenario(sweep.base, o)[0] for o, _ in todo]
+        fmus = {k: str(v) for k, v in prepare_fmus(
+            fmu_dir(), max(len(sc.pantographs) for sc in scenarios), say=say,
+            n_supports=max(support_count(sc) for sc in scenarios)).items()}
     done = 0
     paths = dict(todo)  # overrides -> where its row is stored
     stored: set[tuple[str, ...]] = set()
