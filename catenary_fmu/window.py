@@ -170,20 +170,19 @@ class WindowedCatenaryDynamics:
     def _span_of(self, x: float) -> int:
         return min(max(bisect.bisect_right(self._sxl, x) - 1, 0), len(self._sxl) - 2)
 
-    def _needed(self, xs) -> tuple[float, float]:
+    def _needed(self, xs: list[float]) -> tuple[float, float]:
         """The stretch the fine mesh must cover, rounded to 1 um: a master's own arithmetic of
         the positions (round-off, 1e-12 m) must not choose another window when an edge falls on
         a support (60 m behind and ahead on 60 m spans do, at every move)."""
-        lo, hi = float(np.min(xs)), float(np.max(xs))
-        return round(lo - self.behind_m, 6), round(hi + self.ahead_m, 6)
+        return round(min(xs) - self.behind_m, 6), round(max(xs) + self.ahead_m, 6)
 
-    def _covers(self, window, xs) -> bool:
+    def _covers(self, window, xs: list[float]) -> bool:
         lo, hi = self._needed(xs)
         a, b = window
-        return (self._sx[a] <= max(lo, self._sx[0]) + 1e-9
-                and min(hi, self._sx[-1]) <= self._sx[b + 1] + 1e-9)
+        sx = self._sxl
+        return sx[a] <= max(lo, sx[0]) + 1e-9 and min(hi, sx[-1]) <= sx[b + 1] + 1e-9
 
-    def _window_for(self, xs) -> tuple[int, int]:
+    def _window_for(self, xs: list[float]) -> tuple[int, int]:
         lo, hi = self._needed(xs)
         return self._span_of(lo), self._span_of(hi)
 
@@ -224,11 +223,14 @@ class WindowedCatenaryDynamics:
         self._inner, self._window = new, window
         self.stats["moves"] += 1
 
-    def _follow(self, *xs) -> None:
-        """Move the window if the loads at xs (arrays of positions; None: none) need it."""
-        pts = [np.atleast_1d(np.asarray(x, float)) for x in xs if x is not None]
-        pts = np.concatenate(pts) if pts else np.zeros(0)
-        if pts.size and not self._covers(self._window, pts):
+    def _follow(self, on, *xs) -> None:
+        """Move the window if the loads at xs (arrays of positions; None: none) need it; `on`
+        (bool per load, None: all) marks the loads followed (the others carry no force)."""
+        pts = []
+        for x in xs:
+            if x is not None:
+                pts += x.tolist() if on is None else x[on].tolist()
+        if pts and not self._covers(self._window, pts):
             self._move_to(self._window_for(pts))
 
     def _fine_at(self, x) -> np.ndarray:
@@ -275,7 +277,8 @@ class WindowedCatenaryDynamics:
         xs = np.atleast_1d(np.asarray(x, float))
         fs = np.broadcast_to(np.atleast_1d(np.asarray(f, float)), xs.shape)
         held = xs[fs != 0.0] if (fs != 0.0).any() else xs  # loads without force: not followed
-        window = self._window_for(held) if held.size else (0, min(1, len(self._sxl) - 2))
+        window = (self._window_for(held.tolist()) if held.size
+                  else (0, min(1, len(self._sxl) - 2)))
         self._inner, self._window = self._part(window), window
         self._inner.initialize(x, f)
 
@@ -322,9 +325,11 @@ class WindowedCatenaryDynamics:
         inner = self._require()
         x1 = np.atleast_1d(np.asarray(x1, float))
         x0 = inner._last[0] if x0 is None else np.atleast_1d(np.asarray(x0, float))
-        on = (np.ones(x1.size, bool) if loaded is None else np.asarray(loaded, bool)) | (
-            np.broadcast_to(np.atleast_1d(np.asarray(f0, float)), x1.shape) != 0.0)
-        self._follow(x1[on], x0[on] if x0.shape == x1.shape else None)
+        on = None  # the loads followed (None: all): those that may carry force over the step
+        if loaded is not None:
+            on = np.asarray(loaded, bool) | (
+                np.broadcast_to(np.atleast_1d(np.asarray(f0, float)), x1.shape) != 0.0)
+        self._follow(on, x1, x0 if x0.shape == x1.shape else None)
         return self._inner.predict(dt, x1, f0, x0, loaded)
 
     def commit(self, pred: Prediction, f1, force: bool = False) -> bool:
@@ -338,6 +343,5 @@ class WindowedCatenaryDynamics:
         x0, x1 = np.atleast_1d(np.asarray(x0, float)), np.atleast_1d(np.asarray(x1, float))
         on = ((np.broadcast_to(np.atleast_1d(np.asarray(f0, float)), x1.shape) != 0.0)
               | (np.broadcast_to(np.atleast_1d(np.asarray(f1, float)), x1.shape) != 0.0))
-        self._follow(x0[on], x1[on])
+        self._follow(on, x0, x1)
         self._inner.step(dt, x0, x1, f0, f1)
-
