@@ -184,9 +184,17 @@ def test_a_state_of_another_model_is_refused(six_spans):
                                     slack=np.zeros(0, bool)))
 
 
-def test_the_scenario_selects_the_window_for_every_driver(six_spans, tmp_path):
+# The implicit master's trial steps converge to its own tolerance (the full model: 1.5e-5 N from
+# the direct driver on this case); predicted-implicit takes the catenary's step exactly (1e-10 N).
+DRIVERS_AGREE_N = {"predicted-implicit": 1e-6, "implicit": 1e-4}
+
+
+@pytest.mark.parametrize("algorithm", ["predicted-implicit", "implicit"])
+def test_the_scenario_selects_the_window_for_every_driver(six_spans, tmp_path, algorithm):
     """`run.catenary_model = "window"` reaches the core in the direct driver and the FMU's
-    `model` parameter in the in-process driver (the FMU's own slave code): the same forces."""
+    `model` parameter in the in-process driver (the FMU's own slave code): the same forces, also
+    under the implicit master, whose trial steps restore the FMU's state across the window's
+    moves."""
     from orchestrator.runs.drivers import run_scenario
     from orchestrator.runs.fmus import fmu_dir, prepare_fmus
     from orchestrator.scenario import load_run_scenario
@@ -194,12 +202,14 @@ def test_the_scenario_selects_the_window_for_every_driver(six_spans, tmp_path):
     path = tmp_path / "window.toml"
     path.write_text(f'[line]\nfile = "{six_spans}"\n[[pantograph]]\npreset = "en50318-2002"\n'
                     '[run]\nspeed_km_h = 300.0\nstart_m = 30.0\nend_m = 330.0\n'
-                    'catenary_model = "window"\n[evaluation]\nspans = [3, 4]\n')
+                    f'catenary_model = "window"\nalgorithm = "{algorithm}"\n'
+                    '[evaluation]\nspans = [3, 4]\n')
     scenario, _ = load_run_scenario(path)
     direct = run_scenario(scenario, "direct")
     assert direct.ts.info["catenary"]["config"]["model"] == "window"
     fmus = prepare_fmus(fmu_dir(), 1)
     in_process = run_scenario(scenario, "in-process", fmus)
     assert in_process.record["fmu_parameters"]["catenary"]["model"] == "window"
+    assert direct.ts.info["catenary"]["window"]["moves"] >= 3
     np.testing.assert_allclose(in_process.ts.contact_force_N, direct.ts.contact_force_N,
-                               atol=1e-6)
+                               atol=DRIVERS_AGREE_N[algorithm])
