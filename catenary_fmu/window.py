@@ -294,6 +294,8 @@ class WindowedCatenaryDynamics:
         window = (int(w[0]), int(w[1]))
         part = self._part(window)
         part.set_state(state)
+        if part is not self._inner and self._inner is not None:
+            part._last = self._inner._last  # as the full model: set_state keeps the last loads
         self._inner, self._window = part, window
 
     def _require(self) -> CatenaryDynamics:
