@@ -1,7 +1,10 @@
-"""Runs made in code for the tests: a scenario in code through the direct driver, or our FMUs
-opened as slaves and run by the master's execution (so a test can reach into the system)."""
+"""Runs made in code for the tests: a scenario in code through the direct driver, our FMUs
+opened as slaves and run by the master's execution (so a test can reach into the system), or a
+catenary core driven by a prescribed moving force."""
 
 from __future__ import annotations
+
+import numpy as np
 
 from orchestrator.master.execution import Execution
 from orchestrator.master.fmu_system import FmuSystem
@@ -41,3 +44,20 @@ def fmu_run(catenary_fmu, catenary_parameters, pantographs, compliant=None, **ru
         return execution.run()
     finally:
         system.close()
+
+
+def drive_moving_force(dyn, n, x0, speed=80.0, dt=1e-3):
+    """A catenary core under one moving force with a large swing (slackens droppers near it):
+    wire height and velocity at the force, support uplift and the number of slack droppers,
+    every step, as an (n, ...) array."""
+    x, f = np.array([x0]), np.array([150.0])
+    dyn.initialize(x, f)
+    out = []
+    for i in range(n):
+        x1 = x + speed * dt
+        f1 = np.array([150.0 + 120.0 * np.sin(0.05 * (i + 1))])
+        dyn.step(dt, x, x1, f, f1)
+        out.append(np.concatenate([dyn.wire_height(x1), dyn.wire_velocity(x1),
+                                   dyn.support_uplift(), [dyn.slack.sum()]]))
+        x, f = x1, f1
+    return np.array(out)

@@ -13,7 +13,7 @@ import scipy.linalg
 
 from catenary_fmu.core import CatenaryConfigError, CatenaryStepper, create_catenary
 from catenary_fmu.modal import eigenmodes
-from drive import direct_run
+from drive import direct_run, drive_moving_force
 from orchestrator.analysis.evaluation import evaluate
 
 from tolerances import (EIGENVALUE_REL, FAST_FORCE_ABS_N, FAST_STD_REL, FAST_UPLIFT_ABS_MM,
@@ -48,19 +48,8 @@ def four_spans(tmp_path_factory):
     return _line(tmp_path_factory, 4)
 
 
-def _drive(dyn, n=400, x0=20.0, speed=80.0, dt=1e-3):
-    """A moving force with a large swing (slackens droppers near it): outputs every step."""
-    x, f = np.array([x0]), np.array([150.0])
-    dyn.initialize(x, f)
-    out = []
-    for i in range(n):
-        x1 = x + speed * dt
-        f1 = np.array([150.0 + 120.0 * np.sin(0.05 * (i + 1))])
-        dyn.step(dt, x, x1, f, f1)
-        out.append(np.concatenate([dyn.wire_height(x1), dyn.wire_velocity(x1),
-                                   dyn.support_uplift(), [dyn.slack.sum()]]))
-        x, f = x1, f1
-    return np.array(out)
+def _drive(dyn, n=400, x0=20.0):
+    return drive_moving_force(dyn, n, x0)
 
 
 def test_every_mode_kept_is_the_full_model(cache, two_spans):

@@ -18,7 +18,7 @@ import pytest
 from catenary_fmu.core import CatenaryConfigError, CatenaryStepper, create_catenary
 from catenary_fmu.dynamics import CatenaryState, FineSystem
 from catenary_fmu.window import key_nodes, window_basis
-from drive import direct_run
+from drive import direct_run, drive_moving_force
 from orchestrator.analysis.evaluation import evaluate
 
 from tolerances import (FAST_FORCE_ABS_N, FAST_STD_REL, FAST_UPLIFT_ABS_MM,
@@ -36,19 +36,8 @@ def six_spans(tmp_path_factory):
     return str(path)
 
 
-def _drive(dyn, n=600, x0=100.0, speed=80.0, dt=1e-3):
-    """A moving force with a large swing (slackens droppers near it): outputs every step."""
-    x, f = np.array([x0]), np.array([150.0])
-    dyn.initialize(x, f)
-    out = []
-    for i in range(n):
-        x1 = x + speed * dt
-        f1 = np.array([150.0 + 120.0 * np.sin(0.05 * (i + 1))])
-        dyn.step(dt, x, x1, f, f1)
-        out.append(np.concatenate([dyn.wire_height(x1), dyn.wire_velocity(x1),
-                                   dyn.support_uplift(), [dyn.slack.sum()]]))
-        x, f = x1, f1
-    return np.array(out)
+def _drive(dyn, n=600, x0=100.0):
+    return drive_moving_force(dyn, n, x0)
 
 
 def test_interpolation_is_exact_for_cubic_fields(six_spans):

@@ -102,14 +102,19 @@ def accuracy_table(results: dict, model: str = "modal") -> str:
     return "\n".join(lines)
 
 
+def _difference_row(cells: list[str], full: dict, run: dict) -> str:
+    """A convergence table's row: its own cells, then the run's statistics minus the full
+    model's (first pantograph) and whether they are within the acceptance."""
+    ok, d = verdict(full["stats"][0], run["stats"][0])
+    return ("| " + " | ".join(cells) + " | " + " | ".join(f"{d[s]:+.3f}" for s in STATS)
+            + f" | {'yes' if ok else 'no'} |")
+
+
 def convergence_table(conv: dict, full: dict) -> str:
     lines = ["| cut-off (Hz) | coordinates | " + " | ".join(f"d {SHORT[k]}" for k in STATS)
              + " | within |", "|" + "---|" * (len(STATS) + 3)]
     for hz, r in sorted(conv.items(), key=lambda kv: float(kv[0])):
-        ok, d = verdict(full["stats"][0], r["stats"][0])
-        lines.append(f"| {float(hz):g} | {r['modal']['modes']} | "
-                     + " | ".join(f"{d[s]:+.3f}" for s in STATS)
-                     + f" | {'yes' if ok else 'no'} |")
+        lines.append(_difference_row([f"{float(hz):g}", str(r["modal"]["modes"])], full, r))
     return "\n".join(lines)
 
 
@@ -121,10 +126,8 @@ def window_convergence_table(conv: dict, results: dict) -> str:
         if not full:
             continue
         for mid, r in sorted(runs.items(), key=lambda kv: float(kv[0])):
-            ok, d = verdict(full["stats"][0], r["stats"][0])
-            lines.append(f"| {name} | {float(mid):g} | {r['window']['coordinates']:,} | "
-                         + " | ".join(f"{d[s]:+.3f}" for s in STATS)
-                         + f" | {'yes' if ok else 'no'} |")
+            lines.append(_difference_row(
+                [name, f"{float(mid):g}", f"{r['window']['coordinates']:,}"], full, r))
     return "\n".join(lines)
 
 
