@@ -19,6 +19,7 @@ import pandas as pd
 import pytest
 
 from orchestrator.analysis.quantities import QUANTITIES
+from orchestrator.build import fmus as fmu_build
 from orchestrator.cli import run as cli_run
 from orchestrator.master.monolithic import Monolithic
 from orchestrator.runs import fmus as fmu_folder
@@ -111,6 +112,24 @@ def test_the_fmus_were_built_once_with_the_reason_and_are_current(runs):
     assert "building FMUs into" in fmu_stderr and "Catenary.fmu is missing" in fmu_stderr
     assert "building" not in direct_stderr
     assert fmu_folder.stale_reasons(runs["fmu_dir"], 1) == []
+
+
+def test_the_catenary_fmu_has_one_load_slot_per_pantograph(tmp_path):
+    """An unused slot is stepped as a load position of its own (it costs 5-12 % per step), so
+    a run's Catenary.fmu has exactly its pantographs' slots: rebuilt when it has more or
+    fewer, both ways (FMUs built elsewhere with more slots still run: test_fmus)."""
+    said = []
+    one = fmu_folder.prepare_fmus(tmp_path, 1, say=said.append)
+    assert fmu_build.read_build_record(one["Catenary"])["slots"] == 1
+    assert fmu_folder.prepare_fmus(tmp_path, 1, say=said.append) and len(said) == 1  # current
+    fmu_folder.prepare_fmus(tmp_path, 2, say=said.append)
+    assert "Catenary.fmu is stale" in said[-1] or "too few slots" in said[-1]
+    assert fmu_build.read_build_record(tmp_path / "Catenary.fmu")["slots"] == 2
+    assert fmu_folder.stale_reasons(tmp_path, 1) == [
+        "Catenary.fmu has 2 pantograph slots, the run 1 pantograph(s)"]
+    fmu_folder.prepare_fmus(tmp_path, 1, say=said.append)
+    assert fmu_build.read_build_record(tmp_path / "Catenary.fmu")["slots"] == 1
+    assert fmu_folder.stale_reasons(tmp_path, 1) == []
 
 
 def test_run_json_records_the_scenario_versions_and_fmu_checksums(runs):

@@ -31,7 +31,10 @@ def fmu_dir(explicit: str | os.PathLike | None = None) -> Path:
 
 def stale_reasons(folder: Path, n_pantographs: int, models=MODELS,
                   n_speed_events: int = 0, n_supports: int = 0) -> list[str]:
-    """Why the FMUs in folder must be (re)built; empty when they are current."""
+    """Why the FMUs in folder must be (re)built; empty when they are current. The catenary
+    must have exactly one load slot per pantograph: an unused slot is stepped as a load
+    position of its own (EN 50318 300 km/h through the FMUs, one pantograph: 2 slots cost
+    5 % more per step than 1 with the full catenary, 12 % with the modal one)."""
     reasons = []
     for model in models:
         path = folder / f"{model}.fmu"
@@ -42,19 +45,32 @@ def stale_reasons(folder: Path, n_pantographs: int, models=MODELS,
                           min_supports=n_supports or None):
             reasons.append(f"{path.name} is stale (other sources or builder, too few slots or "
                            "support channels for the run, or not built by ocl-cosim)")
+        elif model == "Catenary" and _slots(path) != slot_count(n_pantographs):
+            reasons.append(f"{path.name} has {_slots(path)} pantograph slots, the run "
+                           f"{n_pantographs} pantograph(s)")
     return reasons
+
+
+def slot_count(n_pantographs: int) -> int:
+    """The catenary's load slots for a run of n pantographs (one each)."""
+    return max(1, n_pantographs)
+
+
+def _slots(path: Path):
+    return (read_build_record(path) or {}).get("slots")
 
 
 def prepare_fmus(folder: Path, n_pantographs: int, say=log.info, models=MODELS,
                  n_speed_events: int = 0, n_supports: int = 0) -> dict[str, Path]:
     """Our FMUs `models` (Catenary.fmu and Pantograph.fmu unless asked; "Train" for an SSP
     export, with room for `n_speed_events`) in folder, built first if missing or stale; the
-    catenary with a support channel for each of the line's `n_supports` supports (the default
-    count when it has fewer). Raises build.fmus.FmuBuildError."""
+    catenary with one load slot per pantograph and a support channel for each of the line's
+    `n_supports` supports (the default count when it has fewer). Raises
+    build.fmus.FmuBuildError."""
     reasons = stale_reasons(folder, n_pantographs, models, n_speed_events, n_supports)
     if reasons:
         say(f"building FMUs into {folder}: {'; '.join(reasons)}")
-        return build_fmus(folder, slots=max(2, n_pantographs),
+        return build_fmus(folder, slots=slot_count(n_pantographs),
                           supports=max(DEFAULT_SUPPORTS, n_supports),
                           events=max(DEFAULT_EVENTS, n_speed_events), models=models)
     return {model: folder / f"{model}.fmu" for model in models}
