@@ -182,7 +182,7 @@ def worker(model: str, end_m: float) -> None:
 
     from orchestrator.build.fmus import build_fmus
 
-    fmus = build_fmus(tempfile.mkdtemp(prefix="ocl-bench-"))
+    fmus = build_fmus(tempfile.mkdtemp(prefix="ocl-bench-"), slots=1)  # as a run builds them
     scenario = _scenario(model, end_m)
     warm = _scenario(model, 60.0)
     for driver in DRIVERS:  # the modes' cache, imports: not timed

@@ -56,6 +56,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
 from . import modal_kernels
+from .cache import cache_root
 from .dynamics import (BandedCholesky, CatenaryDynamics, CatenaryState, DynamicsError,
                        DynamicsOptions, DynamicSetup, Prediction)
 
@@ -70,11 +71,8 @@ STEP_REACH = 50.0  # decay lengths of S^-1 beyond which one step's compliance is
 def cache_dir() -> Path | None:
     """Where computed modes are kept: $OCL_COSIM_CACHE/modes, else ~/.cache/ocl-cosim/modes;
     OCL_COSIM_CACHE=off disables the cache."""
-    root = os.environ.get("OCL_COSIM_CACHE")
-    if root is not None and root.strip().lower() in ("off", "0", "none", ""):
-        return None
-    base = Path(root) if root else Path.home() / ".cache" / "ocl-cosim"
-    return base / "modes"
+    root = cache_root()
+    return None if root is None else root / "modes"
 
 
 def _matrix_digest(h, A: sp.spmatrix) -> None:

@@ -15,9 +15,14 @@ an FMU unpacked into a fresh folder compiles again), which is more than a whole 
 
 from __future__ import annotations
 
+import hashlib
 import importlib
 import importlib.util
 import os
+import sys
+from pathlib import Path
+
+from .cache import cache_root
 
 # numba is imported only when a kernel is first used (an opted-in model, the tests): importing
 # it costs ~0.4 s in every process that loads the catenary (each FMU instance's host too), and
@@ -31,10 +36,44 @@ KERNELS = ("free_step", "slack_step", "slack_test", "commit_step", "uplift")
 
 
 def __getattr__(name: str):
-    """The compiled kernels (modal_numba.py), imported on first use."""
+    """The compiled kernels (modal_numba.py), loaded on first use."""
     if name in KERNELS and INSTALLED:
-        kernels = importlib.import_module(__name__.rsplit(".", 1)[0] + ".modal_numba")
+        kernels = _load_kernels()
         for k in KERNELS:
             globals()[k] = getattr(kernels, k)
         return globals()[name]
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def _load_kernels():
+    """modal_numba.py, imported from a copy in the machine's cache (`cache.cache_root()`,
+    kernels/ocl_modal_numba_<sha256 of the source>.py) so that numba's on-disk cache of the
+    compiled kernels, kept beside the source it was compiled from, serves every later process:
+    an FMU's copy of the package is unpacked into a new folder each time, where numba would
+    compile again (~10 s). Without a usable cache folder, the bundled module itself."""
+    source = Path(__file__).with_name("modal_numba.py")
+    root = cache_root()
+    if root is not None:
+        try:
+            text = source.read_bytes()
+            name = f"ocl_modal_numba_{hashlib.sha256(text).hexdigest()[:16]}"
+            if name in sys.modules:
+                return sys.modules[name]
+            target = root / "kernels" / f"{name}.py"
+            if not target.is_file():  # written once: numba checks the source's time stamp
+                target.parent.mkdir(parents=True, exist_ok=True)
+                partial = target.with_name(f".{name}.{os.getpid()}.partial")
+                partial.write_bytes(text)
+                os.replace(partial, target)
+            spec = importlib.util.spec_from_file_location(name, target)
+            module = importlib.util.module_from_spec(spec)
+            sys.modules[name] = module
+            try:
+                spec.loader.exec_module(module)
+            except BaseException:
+                del sys.modules[name]
+                raise
+            return module
+        except OSError:  # a cache folder that cannot be written: compile in place
+            pass
+    return importlib.import_module(__name__.rsplit(".", 1)[0] + ".modal_numba")

@@ -143,3 +143,58 @@ def test_predictions_and_roll_back_give_the_reference_numbers(statics, kernels):
             for s, state in zip(steppers, saved):
                 s.set_state(state)
     _exercised(record)
+
+
+KERNEL_PROBE = r"""
+import numpy as np
+from catenary_fmu import modal_kernels
+step = modal_kernels.slack_test
+slack, changed = step(np.ones(2), np.ones(2), np.array([-2.0, 0.0]), np.zeros((2, 1)),
+                      np.zeros(1), np.zeros(2, bool))  # compiled (and cached) here
+assert slack.tolist() == [True, False] and changed
+print(step.__module__, type(step).__name__)
+"""
+
+
+@pytest.mark.skipif(not modal_kernels.INSTALLED, reason="numba is not installed (the fast extra)")
+@pytest.mark.parametrize("cache", ["folder", "off", "not-a-folder"])
+def test_compiled_kernels_load_from_the_machines_cache(tmp_path, cache):
+    """The kernels are imported from a copy of modal_numba.py in the cache folder (so that
+    numba's compiled cache beside it serves FMU instances unpacked elsewhere), named by the
+    source's hash; with the cache off or unusable (a file where the folder should be), from
+    the package itself. numba is imported only then, not with the catenary."""
+    import hashlib
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = {"folder": tmp_path / "cache", "off": "off",
+            "not-a-folder": tmp_path / "file"}[cache]
+    if cache == "not-a-folder":
+        root.write_text("not a folder")
+    env = dict(__import__("os").environ, OCL_COSIM_CACHE=str(root))
+    done = subprocess.run([sys.executable, "-c", KERNEL_PROBE], capture_output=True, text=True,
+                          env=env, timeout=300, cwd=Path(__file__).resolve().parents[1])
+    assert done.returncode == 0, done.stderr
+    module, kind = done.stdout.split()
+    assert kind == "CPUDispatcher"
+    source = Path(modal_kernels.__file__).with_name("modal_numba.py").read_bytes()
+    tag = hashlib.sha256(source).hexdigest()[:16]
+    if cache == "folder":
+        assert module == f"ocl_modal_numba_{tag}"
+        assert (root / "kernels" / f"ocl_modal_numba_{tag}.py").read_bytes() == source
+        assert list((root / "kernels" / "__pycache__").glob("*.nbi"))  # numba's index
+    else:
+        assert module == "catenary_fmu.modal_numba"
+
+
+def test_the_catenary_does_not_import_numba():
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    probe = ("import sys\nfrom catenary_fmu.core import create_catenary\n"
+             "import catenary_fmu.modal, catenary_fmu.window\nprint('numba' in sys.modules)")
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          timeout=300, cwd=Path(__file__).resolve().parents[1])
+    assert done.stdout.strip() == "False", done.stderr
