@@ -8,7 +8,7 @@ eigen-analysis of each distinct line, one per tension class and pre-sag; cached 
 $OCL_COSIM_CACHE, so a second modal pass shows the cached cost: --modal-twice).
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/seed_study.py [--grid quick|seed] [--workers 2]
-        [--modal-twice]
+        [--modal-twice] [--no-full]   (OCL_COSIM_NUMBA=0: the modal step without its compiled kernels)
 
 --grid quick: base class, 200 and 330 km/h, pre-sag 0 / 0.2 / 0.5 (6 runs, a few minutes);
 --grid seed: the shipped study file's 72 runs (about 14 min with the full model on 2 cores).
@@ -20,6 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from catenary_fmu import modal_kernels
 from orchestrator.studies.sweep import Sweep, load_sweep, run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -34,8 +35,9 @@ def grid(name: str) -> Sweep:
 
 
 def timed(sweep: Sweep, model: str, workers: int) -> tuple[float, list[dict]]:
+    axes = tuple(a for a in sweep.axes if a[0] != "run.catenary_model")  # the file's choice
     s = Sweep(name=f"{sweep.name}-{model}", origin=sweep.origin, base=sweep.base,
-              driver=sweep.driver, axes=(*sweep.axes, ("run.catenary_model", (model,))))
+              driver=sweep.driver, axes=(*axes, ("run.catenary_model", (model,))))
     out = Path(tempfile.mkdtemp(prefix=f"ocl-seed-bench-{model}-"))
     t0 = time.perf_counter()
     rows = run_sweep(s, out, workers, say=lambda m: None)
@@ -48,25 +50,50 @@ def main():
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--modal-twice", action="store_true",
                     help="run the modal pass again with the modes cached")
+    ap.add_argument("--no-full", action="store_true",
+                    help="only the modal pass(es): no full pass, no ratio")
     args = ap.parse_args()
     sweep = grid(args.grid)
     n = len(sweep.points())
     print(f"seed study grid {args.grid!r}: {n} runs, {args.workers} workers, BLAS threads "
           f"{os.environ.get('OPENBLAS_NUM_THREADS', 'unpinned')}, mode cache "
           f"{os.environ.get('OCL_COSIM_CACHE', '~/.cache/ocl-cosim')}")
-    t_full, rows_full = timed(sweep, "full", args.workers)
+    print(f"compiled modal kernels (OCL_COSIM_NUMBA): "
+          f"{'on' if modal_kernels.AVAILABLE else 'off'}")
+    if not args.no_full:
+        t_full, rows_full = timed(sweep, "full", args.workers)
     passes = [timed(sweep, "modal", args.workers)]
     if args.modal_twice:
         passes.append(timed(sweep, "modal", args.workers))
+    if args.no_full:
+        for k, (t, rows) in enumerate(passes):
+            ok = sum(r.get("status") == "ok" for r in rows)
+            print(f"modal{' (modes cached)' if k else ''}: {t:8.1f} s wall ({ok}/{n} ok)")
+        return
     ok = sum(r.get("status") == "ok" for r in rows_full)
     print(f"full:  {t_full:8.1f} s wall ({ok}/{n} ok)")
     for k, (t, rows) in enumerate(passes):
-        stds = [(a["metrics"][0]["std"], b["metrics"][0]["std"]) for a, b in zip(rows_full, rows)
-                if a.get("status") == b.get("status") == "ok"]
-        worst = max((abs(b - a) / a for a, b in stds), default=float("nan"))
         print(f"modal{' (modes cached)' if k else ''}: {t:8.1f} s wall, ratio full / modal "
-              f"{t_full / t:.2f}; largest std difference {100 * worst:.2f} %")
+              f"{t_full / t:.2f}; largest differences modal - full over the grid: "
+              + _differences(rows_full, rows))
 
+
+def _differences(rows_a, rows_b) -> str:
+    """The largest difference of each EN 50367 statistic between two passes' rows (std in %
+    of the first, uplift in mm, the others in N), over the points both ran."""
+    worst: dict[str, float] = {}
+    for a, b in zip(rows_a, rows_b):
+        if not a.get("status") == b.get("status") == "ok":
+            continue
+        for q, va in a["metrics"][0].items():
+            vb = b["metrics"][0][q]
+            if isinstance(va, bool) or not isinstance(va, (int, float)):
+                continue
+            d = 100.0 * (vb - va) / va if q == "std" else vb - va
+            if abs(d) > abs(worst.get(q, 0.0)):
+                worst[q] = d
+    units = {"std": " %", "max_uplift_at_support_mm": " mm"}
+    return ", ".join(f"{q} {d:+.2f}{units.get(q, ' N')}" for q, d in worst.items())
 
 if __name__ == "__main__":
     main()

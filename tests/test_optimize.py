@@ -50,6 +50,8 @@ def test_the_shipped_study_file_runs_as_documented(tmp_path, capsys):
                         '"line.preset" = ["en50318-2002"]')
     text = text.replace("[160.0, 200.0, 250.0, 300.0, 330.0, 360.0]", "[300.0]")
     text = text.replace("[0.0, 0.2, 0.5, 1.0]", "[0.0, 0.5]")
+    assert '"run.catenary_model" = ["modal"]' in text  # the fast path; the short copy: full
+    text = text.replace('"run.catenary_model" = ["modal"]', '"run.catenary_model" = ["full"]')
     path = tmp_path / "seed-presag.toml"
     path.write_text(text)
     out = tmp_path / "out"
