@@ -182,7 +182,12 @@ def worker(model: str, end_m: float) -> None:
 
     from orchestrator.build.fmus import build_fmus
 
-    fmus = build_fmus(tempfile.mkdtemp(prefix="ocl-bench-"), slots=1)  # as a run builds them
+    try:  # the slots a run of this checkout builds (one per pantograph; before, at least 2)
+        from orchestrator.runs.fmus import slot_count
+        slots = slot_count(1)
+    except ImportError:
+        slots = 2
+    fmus = build_fmus(tempfile.mkdtemp(prefix="ocl-bench-"), slots=slots)
     scenario = _scenario(model, end_m)
     warm = _scenario(model, 60.0)
     for driver in DRIVERS:  # the modes' cache, imports: not timed
