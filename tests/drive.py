@@ -23,6 +23,19 @@ def direct_run(catenary, pantographs, **run):
     return outcome.ts
 
 
+def direct_and_in_process(scenario_path):
+    """(scenario, direct outcome, in-process outcome) of a scenario file run by the direct
+    driver and by our FMUs' slaves in-process (the FMUs prepared as a run prepares them)."""
+    from orchestrator.runs.fmus import fmu_dir, prepare_fmus
+    from orchestrator.scenario import load_run_scenario
+
+    scenario, _ = load_run_scenario(scenario_path)
+    direct = run_scenario(scenario, "direct")
+    in_process = run_scenario(scenario, "in-process",
+                              prepare_fmus(fmu_dir(), len(scenario.pantographs)))
+    return scenario, direct, in_process
+
+
 def fmu_execution(catenary_fmu, catenary_parameters, pantographs, **run):
     """(Execution, FmuSystem) of Catenary.fmu and pantograph FMUs: `pantographs` is a list of
     (fmu path, its parameters, offset_m); the caller closes the system."""

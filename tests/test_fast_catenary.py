@@ -13,13 +13,12 @@ import scipy.linalg
 
 from catenary_fmu.core import CatenaryConfigError, CatenaryStepper, create_catenary
 from catenary_fmu.modal import eigenmodes
-from drive import direct_run, drive_moving_force
+from drive import direct_and_in_process, direct_run, drive_moving_force
 from orchestrator.analysis.evaluation import evaluate
 
-from tolerances import (EIGENVALUE_REL, FAST_FORCE_ABS_N, FAST_STD_REL, FAST_UPLIFT_ABS_MM,
-                        MODAL_ALL_MODES_ABS_M, MODAL_STATIC_ABS_M)
+from tolerances import (EIGENVALUE_REL, MODAL_ALL_MODES_ABS_M, MODAL_STATIC_ABS_M,
+                        assert_within_fast_acceptance)
 
-STATS_N = ("mean", "statistical_max", "statistical_min", "actual_max", "actual_min")
 
 
 def _line(tmp_path_factory, spans: int) -> str:
@@ -129,12 +128,7 @@ def _direct(line, extra, offsets=(0.0,), start=75.0, end=235.0):
 def test_every_statistic_within_the_acceptance(cache, four_spans, offsets):
     ts_full, full = _direct(four_spans, {}, offsets)
     ts_fast, fast = _direct(four_spans, {"model": "modal"}, offsets)
-    for a, b in zip(full, fast):
-        assert abs(b["std"] - a["std"]) <= FAST_STD_REL * a["std"]
-        for key in STATS_N:
-            assert abs(b[key] - a[key]) <= FAST_FORCE_ABS_N, key
-        assert (abs(b["max_uplift_at_support_mm"] - a["max_uplift_at_support_mm"])
-                <= FAST_UPLIFT_ABS_MM)
+    assert_within_fast_acceptance(full, fast)
 
 
 def test_state_survives_the_fmu_serialisation(cache, four_spans):
@@ -165,20 +159,13 @@ def test_state_survives_the_fmu_serialisation(cache, four_spans):
 def test_the_scenario_selects_the_modal_catenary_for_every_driver(cache, four_spans, tmp_path):
     """`run.catenary_model = "modal"` reaches the core in the direct driver and the FMU's
     `model` parameter in the in-process driver (the FMU's own slave code): the same forces."""
-    from orchestrator.runs.drivers import run_scenario
-    from orchestrator.runs.fmus import fmu_dir, prepare_fmus
-    from orchestrator.scenario import load_run_scenario
-
     path = tmp_path / "modal.toml"
     path.write_text(f'[line]\nfile = "{four_spans}"\n[[pantograph]]\npreset = "en50318-2002"\n'
                     '[run]\nspeed_km_h = 300.0\nstart_m = 55.0\nend_m = 125.0\n'
                     'catenary_model = "modal"\n[evaluation]\nspans = [2, 2]\n')
-    scenario, _ = load_run_scenario(path)
+    scenario, direct, in_process = direct_and_in_process(path)
     assert scenario.catenary["model"] == "modal"
-    direct = run_scenario(scenario, "direct")
     assert direct.ts.info["catenary"]["config"]["model"] == "modal"
-    fmus = prepare_fmus(fmu_dir(), 1)
-    in_process = run_scenario(scenario, "in-process", fmus)
     assert in_process.record["fmu_parameters"]["catenary"]["model"] == "modal"
     np.testing.assert_allclose(in_process.ts.contact_force_N, direct.ts.contact_force_N,
                                atol=1e-6)

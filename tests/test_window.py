@@ -16,15 +16,14 @@ import numpy as np
 import pytest
 
 from catenary_fmu.core import CatenaryConfigError, CatenaryStepper, create_catenary
-from catenary_fmu.dynamics import CatenaryState, FineSystem
+from catenary_fmu.dynamics import CatenaryState
 from catenary_fmu.window import key_nodes, window_basis
-from drive import direct_run, drive_moving_force
+from drive import direct_and_in_process, direct_run, drive_moving_force
 from orchestrator.analysis.evaluation import evaluate
 
-from tolerances import (FAST_FORCE_ABS_N, FAST_STD_REL, FAST_UPLIFT_ABS_MM,
-                        WINDOW_INTERPOLATION_ABS, WINDOW_WHOLE_LINE_ABS_M)
+from tolerances import (WINDOW_INTERPOLATION_ABS, WINDOW_WHOLE_LINE_ABS_M,
+                        assert_within_fast_acceptance)
 
-STATS_N = ("mean", "statistical_max", "statistical_min", "actual_max", "actual_min")
 SMALL = {"window_behind_m": 60.0, "window_ahead_m": 60.0,
          "window_mid_m": 60.0}  # moves every span of 6, with every zone
 
@@ -105,12 +104,7 @@ def test_every_statistic_within_the_acceptance(offsets):
     moves four times and leaves two to four spans coarse behind and ahead)."""
     _, full = _direct({}, offsets)
     _, fast = _direct({"model": "window"}, offsets)
-    for a, b in zip(full, fast):
-        assert abs(b["std"] - a["std"]) <= FAST_STD_REL * a["std"]
-        for key in STATS_N:
-            assert abs(b[key] - a[key]) <= FAST_FORCE_ABS_N, key
-        assert (abs(b["max_uplift_at_support_mm"] - a["max_uplift_at_support_mm"])
-                <= FAST_UPLIFT_ABS_MM)
+    assert_within_fast_acceptance(full, fast)
 
 
 def test_heights_outside_the_window_are_read_through_the_interpolation(six_spans):
@@ -184,20 +178,13 @@ def test_the_scenario_selects_the_window_for_every_driver(six_spans, tmp_path, a
     `model` parameter in the in-process driver (the FMU's own slave code): the same forces, also
     under the implicit master, whose trial steps restore the FMU's state across the window's
     moves."""
-    from orchestrator.runs.drivers import run_scenario
-    from orchestrator.runs.fmus import fmu_dir, prepare_fmus
-    from orchestrator.scenario import load_run_scenario
-
     path = tmp_path / "window.toml"
     path.write_text(f'[line]\nfile = "{six_spans}"\n[[pantograph]]\npreset = "en50318-2002"\n'
                     '[run]\nspeed_km_h = 300.0\nstart_m = 30.0\nend_m = 330.0\n'
                     f'catenary_model = "window"\nalgorithm = "{algorithm}"\n'
                     '[evaluation]\nspans = [3, 4]\n')
-    scenario, _ = load_run_scenario(path)
-    direct = run_scenario(scenario, "direct")
+    _, direct, in_process = direct_and_in_process(path)
     assert direct.ts.info["catenary"]["config"]["model"] == "window"
-    fmus = prepare_fmus(fmu_dir(), 1)
-    in_process = run_scenario(scenario, "in-process", fmus)
     assert in_process.record["fmu_parameters"]["catenary"]["model"] == "window"
     assert direct.ts.info["catenary"]["window"]["moves"] >= 3
     np.testing.assert_allclose(in_process.ts.contact_force_N, direct.ts.contact_force_N,

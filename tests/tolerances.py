@@ -67,6 +67,18 @@ MODAL_ALL_MODES_ABS_M = 1e-9
 FAST_STD_REL = 1e-2
 FAST_FORCE_ABS_N = 1.0
 FAST_UPLIFT_ABS_MM = 1.0
+FAST_STATS_N = ("mean", "statistical_max", "statistical_min", "actual_max", "actual_min")
+
+
+def assert_within_fast_acceptance(full, fast) -> None:
+    """Every pantograph's EN 50367 statistics (evaluate()'s dicts) of a fast catenary within the
+    acceptance above of the full model's."""
+    for a, b in zip(full, fast, strict=True):
+        assert abs(b["std"] - a["std"]) <= FAST_STD_REL * a["std"]
+        for key in FAST_STATS_N:
+            assert abs(b[key] - a[key]) <= FAST_FORCE_ABS_N, key
+        assert (abs(b["max_uplift_at_support_mm"] - a["max_uplift_at_support_mm"])
+                <= FAST_UPLIFT_ABS_MM)
 
 # The moving window's interpolation of the coarse part: a cubic field along the contact wire is
 # reproduced exactly by the cubic Hermite interpolation (values of order 1, round-off ~1e-15).
