@@ -45,19 +45,17 @@ def stale_reasons(folder: Path, n_pantographs: int, models=MODELS,
                           min_supports=n_supports or None):
             reasons.append(f"{path.name} is stale (other sources or builder, too few slots or "
                            "support channels for the run, or not built by ocl-cosim)")
-        elif model == "Catenary" and _slots(path) != slot_count(n_pantographs):
-            reasons.append(f"{path.name} has {_slots(path)} pantograph slots, the run "
-                           f"{n_pantographs} pantograph(s)")
+        elif model == "Catenary":
+            slots = (read_build_record(path) or {}).get("slots")
+            if slots != slot_count(n_pantographs):
+                reasons.append(f"{path.name} has {slots} pantograph slots, the run "
+                               f"{n_pantographs} pantograph(s)")
     return reasons
 
 
 def slot_count(n_pantographs: int) -> int:
     """The catenary's load slots for a run of n pantographs (one each)."""
     return max(1, n_pantographs)
-
-
-def _slots(path: Path):
-    return (read_build_record(path) or {}).get("slots")
 
 
 def prepare_fmus(folder: Path, n_pantographs: int, say=log.info, models=MODELS,
