@@ -148,8 +148,41 @@ def test_run_json_records_the_scenario_versions_and_fmu_checksums(runs):
                                                     "element_length": 1.0}
     assert record["simulated_time_s"] == pytest.approx(0.792)
     assert record["wall_time_s"] > 0
+    # the whole command's time and what it went to (called in-process: from the command's call)
+    times = record["times_s"]
+    assert set(times) == {"start", "fmus", "set_up", "stepping", "outputs"}
+    assert min(times.values()) >= 0 and times["stepping"] == record["stepping_wall_time_s"]
+    assert times["set_up"] + times["stepping"] == pytest.approx(record["wall_time_s"])
+    assert sum(times.values()) == pytest.approx(record["command_wall_time_s"], abs=1e-9)
     direct = json.loads((runs["direct"][0] / "run.json").read_text())
     assert direct["fmus"] == {} and direct["master"] == "monolithic, in-process"
+
+
+def test_the_executable_counts_the_command_from_its_process_start(runs, tmp_path):
+    """`ocl-cosim` (python -m orchestrator.cli) reports the whole command: from the process's
+    start (interpreter and imports included) to run.json, never more than the process took."""
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "direct"
+    t0 = time.perf_counter()
+    done = subprocess.run([sys.executable, "-m", "orchestrator.cli", "run",
+                           str(runs["scenario"]), "--driver", "direct", "--out", str(out)],
+                          capture_output=True, text=True, timeout=600,
+                          cwd=Path(__file__).resolve().parents[1])
+    waited = time.perf_counter() - t0
+    assert done.returncode == 0, done.stderr
+    record = json.loads((out / "run.json").read_text())
+    assert 0 < record["command_wall_time_s"] <= waited
+    assert record["times_s"]["start"] > 0  # the interpreter's start and the imports
+    assert "whole command" in done.stdout and "start-up" in done.stdout
+    probe = ("import time; time.sleep(0.3)\nfrom orchestrator.runs.clock import process_age_s"
+             "\nprint(process_age_s())")
+    age = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         timeout=60).stdout.strip()
+    if age != "None":  # /proc is there (Linux)
+        assert float(age) >= 0.3 - 0.011  # /proc's start time has 10 ms ticks
 
 
 def test_the_drivers_agree_on_the_statistics(runs):

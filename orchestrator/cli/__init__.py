@@ -59,5 +59,22 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def console_main() -> int:
+    """The `ocl-cosim` executable: `main`, then an exit without the interpreter's final garbage
+    collections. They walk every object the run left (numpy, scipy, matplotlib, pandas, the
+    FMUs' modules: ~180,000 after an EN 50318 run) several times and took 0.4-0.5 s of a 6 s
+    command; `gc.freeze()` moves the objects out of their reach (finalisers, atexit handlers
+    and the files' flushing are unchanged). Not in `main`, which tests call in-process."""
+    import gc
+
+    from ..runs.clock import mark_command_start, process_started
+
+    mark_command_start(process_started())
+    code = main()
+    sys.stdout.flush()
+    gc.freeze()
+    return code
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(console_main())

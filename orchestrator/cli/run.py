@@ -19,6 +19,7 @@ from ..analysis.quantities import QUANTITIES, UNITS
 from ..build.fmus import FmuBuildError
 from ..runs.drivers import DRIVERS
 from ..runs.fmus import FMU_DIR_ENV
+from ..runs.clock import command_started
 from ..runs.job import load_job
 from ..runs.systems import InputError
 from ..scenario import ScenarioError, SetError
@@ -52,6 +53,7 @@ def register(subparsers) -> None:
 
 
 def main(args) -> int:
+    started = command_started()
     try:
         job = load_job(args.scenario, args.overrides, args.out)
         job.prepare()
@@ -64,7 +66,8 @@ def main(args) -> int:
     with StopRequest() as stop:
         try:
             written = job.run(args.driver, args.fmu_dir,
-                              progress_printer(f"{scenario.name} ({args.driver})"), stop, say)
+                              progress_printer(f"{scenario.name} ({args.driver})"), stop, say,
+                              started)
         except FmuBuildError as exc:
             error(f"FMU build: {exc}")
             return 1
@@ -93,7 +96,8 @@ def print_table(scenario, metrics: list[dict], record: dict) -> None:
                                     record.get("driver_info", {}).get("events", [])) else "")
     print(f"\n{scenario.name}: {scenario.speed_km_h:g} km/h{start}, driver {record['driver']} "
           f"(master {record.get('master')}), {sim:.3f} s simulated: stepping {stepping:.2f} s "
-          f"(real-time factor {sim / stepping:.2f}), whole command {wall:.2f} s")
+          f"(real-time factor {sim / stepping:.2f}), whole command {wall:.2f} s"
+          f"{_split(record.get('times_s') or {})}")
     reason = record.get("driver_info", {}).get("master_reason")
     if reason:
         print(f"coupling: {record.get('master')}, because {reason}")
@@ -115,3 +119,11 @@ def print_table(scenario, metrics: list[dict], record: dict) -> None:
         print(f"  {'quantity':26} {'value':>10}  unit")
         for q in QUANTITIES:
             print(f"  {q:26} {m[q]:10.2f}  {UNITS[q]}")
+
+
+def _split(times: dict) -> str:
+    """What the whole command's time went to besides the stepping (run.json's times_s)."""
+    parts = [f"{label} {times[key]:.2f} s" for key, label in
+             (("start", "start-up"), ("fmus", "FMUs checked"), ("set_up", "set-up"),
+              ("outputs", "files and plots")) if times.get(key) is not None]
+    return f" ({', '.join(parts)})" if parts else ""

@@ -51,15 +51,22 @@ class Job:
         self.folder.prepare()
 
     def run(self, driver: str, fmu_folder=None, progress=None,
-            stop: Callable[[], bool] | None = None, say: Callable[[str], None] = log.info
-            ) -> Written:
+            stop: Callable[[], bool] | None = None, say: Callable[[str], None] = log.info,
+            started: float | None = None) -> Written:
+        """The run and its files. `started`: when the command began on the perf_counter clock
+        (`clock.process_started()` for a command line; default now): run.json's
+        command_wall_time_s counts from there to its own writing, and `times_s` splits it
+        (start: interpreter, imports, scenario; fmus: FMUs checked or built; set_up: FMUs
+        loaded, models made, static start; stepping; outputs: time series, statistics,
+        plots)."""
         s = self.scenario
         record = {"status": "running", "scenario_file": str(self.path.resolve()),
                   "overrides": list(self.overrides), "scenario": self.data, "name": s.name,
                   "driver": driver, "versions": versions(), "fmus": {},
                   "started_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(),
                   "platform": platform.platform()}
-        t_command = time.perf_counter()
+        t_job = time.perf_counter()
+        t_command = t_job if started is None else started
         try:
             fmus = None
             if driver in ("fmu", "in-process"):
@@ -72,9 +79,11 @@ class Job:
             self.folder.discard()
             raise
         record.update(outcome.record)
-        record["wall_time_s"] = time.perf_counter() - t0
-        record["command_wall_time_s"] = time.perf_counter() - t_command
-        return write_run(s, outcome, record, self.folder)
+        t1 = time.perf_counter()
+        record["wall_time_s"] = t1 - t0
+        record["times_s"] = {"start": t_job - t_command, "fmus": t0 - t_job,
+                             "set_up": None, "stepping": None, "outputs": None}
+        return write_run(s, outcome, record, self.folder, t_command, t1)
 
 
 def load_job(path, overrides: Sequence[str] = (), out=None) -> Job:

@@ -22,6 +22,7 @@ import os
 import platform
 import shutil
 import tempfile
+import time
 from importlib.metadata import PackageNotFoundError, version
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -198,10 +199,12 @@ class Written:
     record: dict = field(default_factory=dict)  # run.json's content
 
 
-def write_run(scenario: Scenario, outcome: Outcome, record: dict,
-              folder: ResultsFolder) -> Written:
+def write_run(scenario: Scenario, outcome: Outcome, record: dict, folder: ResultsFolder,
+              started: float | None = None, run_ended: float | None = None) -> Written:
     """Everything the run produced (also after a failure or an interruption), staged and then
-    placed; `record` (run.json) gets the run's times, master and files."""
+    placed; `record` (run.json) gets the run's times, master and files. With `started` (the
+    command's start, perf_counter clock) and `run_ended`, command_wall_time_s counts from the
+    start to run.json's writing, and record["times_s"] gets set_up, stepping and outputs."""
     ts, out = outcome.ts, folder.staging
     status, error, metrics, written, warnings = outcome.status, outcome.error, None, [], []
     if ts is not None and ts.time_s.size:
@@ -238,6 +241,16 @@ def write_run(scenario: Scenario, outcome: Outcome, record: dict,
         record["error"] = error
     record["finished_utc"] = datetime.datetime.now(datetime.timezone.utc).isoformat()
     record["files"] = [*written, "run.json"]
+    if started is not None:
+        now = time.perf_counter()
+        record["command_wall_time_s"] = now - started
+        times = record.setdefault("times_s", {})
+        stepping = record.get("stepping_wall_time_s")
+        if run_ended is not None:
+            times["outputs"] = now - run_ended
+            if stepping is not None and "wall_time_s" in record:
+                times["set_up"] = record["wall_time_s"] - stepping
+        times["stepping"] = stepping
     write_json(out / "run.json", record)
     placed = folder.place(status)
     return Written(placed, record["files"], metrics, status, code, error, warnings, record)
