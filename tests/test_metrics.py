@@ -28,6 +28,13 @@ STOPBAND_MAX = 1e-3
 CUTOFF_ATOL = 1e-4
 # 2 Hz sits where the gain is 1 - 1e-8; an integer number of periods makes mean and std exact.
 STATS_RTOL = 1e-6
+# filters.py against scipy.signal's butter + sosfiltfilt: another order of the same arithmetic,
+# measured up to 2e-11 of the signal's size (order 8 at fc / fs = 1e-3, poles nearest the unit
+# circle), 3e-14 at 20 Hz / 1 kHz
+SCIPY_FILTER_RTOL = 1e-10
+# their gains: the numerator's coefficients are ~1e-20 at fc / fs = 1e-3 (order 8), whose
+# round-off the poles' 1 / (1 - p)^n amplifies to 6e-12 at 0 Hz; 1e-15 at 20 Hz / 1 kHz
+SCIPY_GAIN_ATOL = 1e-10
 
 FS_HZ = 1000.0
 SPEED_M_S = 80.0
@@ -65,6 +72,31 @@ def test_lowpass_removes_above_cutoff_without_phase_shift():
     assert fitted_amplitude(t[inner], y[inner], 60.0) < STOPBAND_MAX
     # Zero phase: what passes lines up with the input sample by sample (up to the 60 Hz residue).
     np.testing.assert_allclose(y[inner], low[inner], rtol=0.0, atol=STOPBAND_MAX)
+
+
+@pytest.mark.parametrize("order", [1, 2, 3, 4, 5, 8])
+@pytest.mark.parametrize("fs_hz, fc_hz", [(1000.0, 20.0), (500.0, 20.0), (2000.0, 20.0),
+                                          (1000.0, 1.0), (100.0, 45.0)])
+def test_the_filter_is_scipy_signals(order, fs_hz, fc_hz):
+    """The filter written out in filters.py (scipy.signal's import costs 0.8 s a command) gives
+    scipy.signal's butter(order, fc, fs=fs, output="sos") + sosfiltfilt: the same transfer
+    function, padding and initial conditions, on records of the shortest length the padding
+    allows, a short and a long one (noise on a ramp: the ends' extension matters)."""
+    sps = pytest.importorskip("scipy.signal")
+    from orchestrator.analysis import filters
+
+    ref = sps.butter(order, fc_hz, fs=fs_hz, output="sos")
+    ours = filters.butter_lowpass_sos(order, fc_hz, fs_hz)
+    assert filters.padlen(ours) == 3 * (2 * len(ref) + 1 - min((ref[:, 2] == 0).sum(),
+                                                               (ref[:, 5] == 0).sum()))
+    w = np.linspace(0.0, np.pi, 64)
+    np.testing.assert_allclose(np.abs(sps.sosfreqz(ours, w)[1]), np.abs(sps.sosfreqz(ref, w)[1]),
+                               rtol=0.0, atol=SCIPY_GAIN_ATOL)
+    rng = np.random.default_rng(order)
+    for n in (filters.padlen(ours) + 1, 100, 6480):
+        x = rng.normal(size=n) + np.linspace(0.0, 50.0, n)
+        np.testing.assert_allclose(filters.sosfiltfilt(ours, x), sps.sosfiltfilt(ref, x),
+                                   rtol=0.0, atol=SCIPY_FILTER_RTOL * np.abs(x).max())
 
 
 def test_statistics_of_mean_plus_sinusoid():

@@ -16,7 +16,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal as sps
+
+from .filters import butter_lowpass_sos, sosfiltfilt
+from .filters import padlen as filter_padlen
 
 __all__ = [
     "ContactForceStatistics",
@@ -60,7 +62,8 @@ def _section(section_m) -> tuple[float, float]:
 
 def lowpass_zero_phase(signal, sample_rate_hz: float, cutoff_hz: float = 20.0,
                        order: int = 4) -> np.ndarray:
-    """Butterworth low-pass applied forward and backward (scipy `sosfiltfilt`): zero phase.
+    """Butterworth low-pass applied forward and backward (scipy's `sosfiltfilt`, written out in
+    filters.py): zero phase.
 
     en50367_metrics.md: 0-20 Hz band (verified), Butterworth forward-backward (recalled). The
     forward-backward pass squares the magnitude: -6 dB (half amplitude) at `cutoff_hz`.
@@ -74,12 +77,12 @@ def lowpass_zero_phase(signal, sample_rate_hz: float, cutoff_hz: float = 20.0,
                                 f"(sample rate {fs:g} Hz), got {cutoff_hz!r}")
     if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 1:
         raise MetricsInputError(f"order: expected an integer >= 1, got {order!r}")
-    sos = sps.butter(int(order), fc, btype="low", fs=fs, output="sos")
-    padlen = 3 * (2 * len(sos) + 1 - min((sos[:, 2] == 0).sum(), (sos[:, 5] == 0).sum()))
+    sos = butter_lowpass_sos(int(order), fc, fs)
+    padlen = filter_padlen(sos)
     if x.size <= padlen:
         raise MetricsInputError(f"signal: the record has {x.size} samples; the order-{order} "
                                 f"zero-phase filter needs more than {padlen}")
-    return sps.sosfiltfilt(sos, x)
+    return sosfiltfilt(sos, x)
 
 
 @dataclass(frozen=True)
