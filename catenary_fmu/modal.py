@@ -609,8 +609,8 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         self._rs_el: dict[int, np.ndarray] = {}
         self._no_slack = np.zeros(self.k_d.size, bool).tobytes()
         self._fbase = self._buf = self._rs_last = self._t1 = None
-        # the compiled kernels where numba is installed (modal_kernels.py), else numpy calls
-        self.use_kernels = modal_kernels.AVAILABLE
+        # the compiled kernels where they are switched on (modal_kernels.py), else numpy calls
+        self.use_kernels = modal_kernels.enabled()
         self._no_idx = np.zeros(0, np.int64)
         self._no_cm = np.zeros((0, 1))
         self._el_row0 = None  # _step_tables

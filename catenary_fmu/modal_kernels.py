@@ -1,17 +1,19 @@
 """Compiled kernels of the modal catenary's step (modal.py): with numba installed (the `fast`
-extra: `pip install ocl-cosim[fast]`) the step's passes over the modes run as five compiled
-kernels instead of numpy calls, unless OCL_COSIM_NUMBA=0; otherwise the numpy step, which gives
-the same numbers to round-off (tests/test_modal_step.py runs both against the reference).
+extra: `pip install ocl-cosim[fast]`) the step's passes over the modes can run as five compiled
+kernels instead of numpy calls; the numpy step gives the same numbers to round-off
+(tests/test_modal_step.py runs both against the reference).
 
-What they gain (measured, docs/fast_catenary.md "Cost"): the seed study's 72-run grid on 2
-cores with the modes cached, 125.5 s with the numpy step, 110.8 s with the kernels; what is left
-of a step is the Python of predict / commit and the positions' tables. Compiling them costs
-~10 s once per machine and version of modal_numba.py: the kernels are imported from a copy of
-that file in the machine's cache, beside which numba keeps what it compiled (`_load_kernels`);
-each later process loads them in ~1 s (numba's import included).
+When they are used (`enabled()`, read when a model is made): OCL_COSIM_NUMBA=1 on, =0 off;
+unset, off, except where a process runs many runs (the sweeps' worker processes set it to 1).
+Loading them costs ~0.9 s in each process (numba's import and its typing context, even with
+the compiled code cached) and they save a few per cent of a step: the seed study's 72-run grid
+on 2 cores with the modes cached, 125.5 s with the numpy step, 104 s with the kernels; one
+EN 50318 run through the FMUs, 2.3-2.4 s of stepping either way, the whole command ~0.7 s
+longer with them (docs/fast_catenary.md, "Cost"). Compiling them costs ~10 s once per machine
+and version of modal_numba.py: the kernels are imported from a copy of that file in the
+machine's cache, beside which numba keeps what it compiled (`_load_kernels`).
 
-`AVAILABLE`: whether the kernels are used by new models. The kernels reassociate sums
-(fastmath), so they differ from the numpy step by round-off only.
+The kernels reassociate sums (fastmath), so they differ from the numpy step by round-off only.
 """
 
 from __future__ import annotations
@@ -30,8 +32,13 @@ from .cache import cache_root
 # its presence in an FMU's host took part in pythonfmu 0.7.0's heap corruption at the host's
 # exit after a fatal initialisation error (tests/test_fmus.py, bad parameters)
 INSTALLED = importlib.util.find_spec("numba") is not None
-AVAILABLE = INSTALLED and os.environ.get("OCL_COSIM_NUMBA", "").strip().lower() not in (
-    "0", "off", "no", "false")
+SWITCH = "OCL_COSIM_NUMBA"
+
+
+def enabled() -> bool:
+    """Whether a new model uses the kernels: numba installed and OCL_COSIM_NUMBA on (1, on,
+    yes, true); unset or anything else: off."""
+    return INSTALLED and os.environ.get(SWITCH, "").strip().lower() in ("1", "on", "yes", "true")
 
 KERNELS = ("free_step", "slack_step", "slack_test", "commit_step", "uplift")
 

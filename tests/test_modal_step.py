@@ -188,6 +188,19 @@ def test_compiled_kernels_load_from_the_machines_cache(tmp_path, cache):
         assert module == "catenary_fmu.modal_numba"
 
 
+@pytest.mark.parametrize("value, on", [(None, False), ("1", True), ("on", True), ("0", False),
+                                       ("off", False), ("maybe", False)])
+def test_the_kernels_are_used_only_when_switched_on(monkeypatch, value, on):
+    """OCL_COSIM_NUMBA=1 (on, yes, true) turns the kernels on for new models; unset or
+    anything else leaves the numpy step (their ~0.9 s of loading per process pays only over
+    many runs: the sweeps' workers switch them on, tests/test_sweep.py)."""
+    if value is None:
+        monkeypatch.delenv(modal_kernels.SWITCH, raising=False)
+    else:
+        monkeypatch.setenv(modal_kernels.SWITCH, value)
+    assert modal_kernels.enabled() is (on and modal_kernels.INSTALLED)
+
+
 def test_the_catenary_does_not_import_numba():
     import subprocess
     import sys

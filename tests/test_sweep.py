@@ -197,3 +197,27 @@ def test_a_stored_run_is_not_reused_after_its_line_file_or_fmu_changed(tmp_path)
     h = hashlib.sha256(plain.read_bytes() + b"direct" + b"\0" + point[0].encode())
     assert Sweep(name="p", origin="test", base=plain, driver="direct",
                  axes=sweep.axes).key(point) == h.hexdigest()[:20]
+
+
+def _switch_in_worker() -> str | None:
+    return os.environ.get("OCL_COSIM_NUMBA")
+
+
+@pytest.mark.parametrize("outside, inside", [(None, "1"), ("0", "0")])
+def test_a_sweeps_workers_switch_the_modal_kernels_on_unless_told(monkeypatch, outside, inside):
+    """A sweep's worker process runs many runs: it sets OCL_COSIM_NUMBA=1 (the catenary's
+    compiled kernels: ~0.9 s to load per process, a few per cent per step) unless the
+    environment says otherwise; the sweep's own process is left as it was."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from orchestrator.studies import workers
+
+    if outside is None:
+        monkeypatch.delenv("OCL_COSIM_NUMBA", raising=False)
+    else:
+        monkeypatch.setenv("OCL_COSIM_NUMBA", outside)
+    event = multiprocessing.get_context().Event()
+    with ProcessPoolExecutor(1, initializer=workers._init_worker, initargs=(event,)) as pool:
+        assert pool.submit(_switch_in_worker).result(timeout=120) == inside
+    assert os.environ.get("OCL_COSIM_NUMBA") == outside

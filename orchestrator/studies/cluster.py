@@ -24,7 +24,8 @@ from distributed import Client, Event, get_worker, wait as dask_wait
 from distributed.diagnostics.plugin import WorkerPlugin
 
 from .shipping import FmuSet, ShippedRun, ship_point, unpack
-from .workers import WATCH_INTERVAL_S, PoolError, check_reachable, run_row
+from .workers import (WATCH_INTERVAL_S, PoolError, check_reachable, many_runs_process,
+                      run_row)
 
 log = logging.getLogger(__name__)
 
@@ -104,6 +105,7 @@ def run_shipped(shipped: ShippedRun, driver: str, ours: dict[str, str], code: st
         raise OtherCode(f"worker {get_worker().address} runs other ocl-cosim code than the "
                         f"client (sources {code_digest()}, the client's {code}): install the "
                         "client's version on it (docs/sweeps.md)")
+    many_runs_process()
     local = Path(get_worker().local_directory)
     store = local / STORE
     refs = [*ours.values(), *shipped.vendor_fmus.values()]

@@ -26,7 +26,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from .sweep import Sweep, SweepError, load_sweep, store_row, toml_value
-from .workers import run_point
+from .workers import many_runs_process, run_point
 
 log = logging.getLogger(__name__)
 
@@ -116,7 +116,7 @@ def run_optimize(path: Path, out: Path, workers: int | None, say=log.info) -> li
     say(f"optimize {sweep.name}: {len(cases)} cases, grid {grid} per mille")
     results: list[dict | None] = [None] * len(cases)
     t0 = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    with ProcessPoolExecutor(max_workers=workers, initializer=many_runs_process) as pool:
         futures = {pool.submit(optimise_case, sweep, runs, case, grid, tol): i
                    for i, case in enumerate(cases)}
         for n, fut in enumerate(as_completed(futures), 1):

@@ -78,6 +78,10 @@ def run_row(make_scenario: Callable[[], Scenario], driver: str, overrides: tuple
 # process is gone (killed: the worker is an orphan); an orphan then exits instead of waiting for
 # work that will never come.
 _WORKER = {"event": None, "parent": None, "signalled": False, "busy": False}
+# Settings of a process that runs many runs, unless the environment has its own: the modal
+# catenary's compiled kernels (catenary FMU's OCL_COSIM_NUMBA) cost ~0.9 s to load in each
+# process and save a few per cent of every step, a gain only over many runs (docs/sweeps.md)
+MANY_RUNS_ENV = {"OCL_COSIM_NUMBA": "1"}
 WATCH_INTERVAL_S = 0.5  # how often a worker looks whether the sweep's process is still there
 
 
@@ -87,11 +91,18 @@ def _worker_stop() -> bool:
     return bool(w["signalled"] or orphan or (w["event"] is not None and w["event"].is_set()))
 
 
+def many_runs_process() -> None:
+    """This process runs many runs (a sweep's worker): MANY_RUNS_ENV where not set."""
+    for key, value in MANY_RUNS_ENV.items():
+        os.environ.setdefault(key, value)
+
+
 def _init_worker(event) -> None:
     import signal
     import threading
 
     _WORKER.update(event=event, parent=os.getppid())
+    many_runs_process()
 
     def on_signal(signum, frame):
         _WORKER["signalled"] = True
