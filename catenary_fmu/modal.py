@@ -61,11 +61,17 @@ from .dynamics import (BandedCholesky, CatenaryDynamics, CatenaryState, Dynamics
                        DynamicsOptions, DynamicSetup, Prediction)
 
 log = logging.getLogger(__name__)
+# Notes for the user on long set-up work (a new line's eigen-analysis: 20 s for a seed line,
+# 15 min for a 2.4 km one), INFO: the logger's name is the contract with whatever runs the
+# model (the ocl-cosim command line prints it as it comes; the catenary FMU also hands it to
+# its host's FMI logger)
+progress = logging.getLogger("ocl_cosim.progress")
+PROGRESS_EVERY_S = 5.0  # at most one note per this many seconds
 
 CACHE_VERSION = 2  # bump when what is cached or how it is computed changes
 DENSE_MAX_DOFS = 2500  # up to this size the dense generalised eigensolver is the faster one
-SLICE_MODES = 160
-STEP_REACH = 50.0  # decay lengths of S^-1 beyond which one step's compliance is zero (e^-50)  # eigenpairs per shift-invert slice: only the eigensolver's speed depends on it
+SLICE_MODES = 160  # eigenpairs per shift-invert slice: only the eigensolver's speed depends on it
+STEP_REACH = 50.0  # decay lengths of S^-1 beyond which one step's compliance is zero (e^-50)
 
 
 def cache_dir() -> Path | None:
@@ -84,9 +90,11 @@ def _matrix_digest(h, A: sp.spmatrix) -> None:
 
 def eigenmodes(K: sp.spmatrix, M: sp.spmatrix, omega2_max: float,
                slice_modes: int = SLICE_MODES,
-               dense_max_dofs: int = DENSE_MAX_DOFS) -> tuple[np.ndarray, np.ndarray]:
+               dense_max_dofs: int = DENSE_MAX_DOFS,
+               report=None) -> tuple[np.ndarray, np.ndarray]:
     """(omega^2 ascending, Phi mass-normalised) of every mode of K phi = omega^2 M phi with
-    omega^2 <= omega2_max. K must be positive definite (a held structure).
+    omega^2 <= omega2_max. K must be positive definite (a held structure). `report(omega2,
+    count)`, if given, is called after each slice: every mode up to omega2 found, count so far.
 
     Spectrum slicing: shift-invert Lanczos at a shift s returns the k eigenvalues nearest s, so
     it has all of them in [s - r, s + r] (r: the distance of the farthest). Slices start at 0 and
@@ -132,6 +140,8 @@ def eigenmodes(K: sp.spmatrix, M: sp.spmatrix, omega2_max: float,
         lams.append(w[take])
         vecs.append(V[:, take])
         covered = cut
+        if report is not None:
+            report(covered, sum(x.size for x in lams))
         if len(w) < k:  # asked for all there are
             break
         shift = cut + 0.9 * r  # its interval, about as wide as this one, starts below `cut`
@@ -214,6 +224,9 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         omega2, Phi_rows, source = self._modes(rows, use_cache)
         self.mode_time_s = time.perf_counter() - t0
         self.mode_source = source
+        if source == "computed":
+            progress.info("catenary: %s modal coordinates (the modes and the droppers' release "
+                          "shapes) in %.1f s", f"{omega2.size:,}", self.mode_time_s)
         self.omega2 = omega2
         m = omega2.size
         self.n_modes = m
@@ -273,7 +286,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
                         return z["omega2"].copy(), z["phi_rows"].copy(), f"cache {path}"
             except (OSError, ValueError, KeyError) as exc:
                 log.warning("ignoring unreadable mode cache %s (%s)", path, exc)
-        omega2, Phi = eigenmodes(self.K, self.M, omega2_max)
+        omega2, Phi = eigenmodes(self.K, self.M, omega2_max, report=self._progress_notes(path))
         omega2, Phi = self._augment(omega2, Phi)
         phi_rows = np.ascontiguousarray(Phi[rows])
         if path is not None:
@@ -285,6 +298,25 @@ class ModalCatenaryDynamics(CatenaryDynamics):
             except OSError as exc:  # a read-only or full disk: compute again next time
                 log.warning("could not write the mode cache %s (%s)", path, exc)
         return omega2, phi_rows, "computed"
+
+    def _progress_notes(self, path):
+        """The eigen-analysis' notes for the user (`progress`): what and why first, then where it
+        is at most every PROGRESS_EVERY_S seconds; the slices' callback."""
+        kept = (f"kept in {path.parent} for the next runs" if path is not None else
+                "not kept: the mode cache is off")
+        progress.info("catenary: computing the line's modes up to %g Hz (%s DOFs), once per "
+                      "line and machine, %s", self.cutoff_hz, f"{self.K.shape[0]:,}", kept)
+        t0 = time.perf_counter()
+        last = [t0]
+
+        def report(omega2: float, count: int) -> None:
+            now = time.perf_counter()
+            if now - last[0] >= PROGRESS_EVERY_S:
+                last[0] = now
+                hz = math.sqrt(max(omega2, 0.0)) / (2 * math.pi)
+                progress.info("catenary: modes up to %.1f of %g Hz: %d, %.0f s", hz,
+                              self.cutoff_hz, count, now - t0)
+        return report
 
     def _cached_residual_flexibility(self) -> None:
         """The residual flexibility, read from beside the cached modes when there (it follows

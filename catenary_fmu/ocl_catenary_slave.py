@@ -25,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import importlib.util
+import logging
 import math
 import sys
 from pathlib import Path
@@ -224,6 +225,11 @@ class Catenary(kit.Slave):
         if self._stepper is not None and key == self._model_key:
             return self._stepper
         core = self._core
+        notes = _FmiNotes(self)  # the set-up's notes (a new line's modes) to the host's log too
+        progress = logging.getLogger(PROGRESS_LOGGER)
+        progress.addHandler(notes)
+        if progress.level == logging.NOTSET:  # in a host that set nothing: the notes pass
+            progress.setLevel(logging.INFO)
         try:
             self._stepper = core.CatenaryStepper(core.create_catenary(self._config()),
                                                  self.n_slots)
@@ -232,6 +238,8 @@ class Catenary(kit.Slave):
         except Exception as exc:  # form-finding or set-up failed: report, do not crash the host
             self._fail(f"set-up of line {self._params['line']!r} failed: "
                        f"{type(exc).__name__}: {exc}")
+        finally:
+            progress.removeHandler(notes)
         self._model_key, self._start_key = key, None
         info = self._stepper.dyn.info
         support_x = np.asarray(info["support_x_m"], float)
@@ -320,6 +328,25 @@ class Catenary(kit.Slave):
             self._start_key = (self._x.tobytes(), self._start_force().tobytes(),
                                self._speed.tobytes())
             self._prediction_copied = False  # the restored stepper predicts again when asked
+
+
+PROGRESS_LOGGER = "ocl_cosim.progress"  # the core's notes on long set-up work (modal.py)
+
+
+class _FmiNotes(logging.Handler):
+    """The core's notes on long set-up work into this FMU's log (pythonfmu hands the log to
+    the host when the FMI call returns: a host that is not Python sees them after the set-up;
+    the ocl-cosim command line, whose interpreter the FMU shares, prints them as they come)."""
+
+    def __init__(self, slave):
+        super().__init__(logging.INFO)
+        self._slave = slave
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            self._slave.log(record.getMessage(), Fmi2Status.ok)
+        except Exception:  # noqa: BLE001 - a note must never fail the set-up
+            self.handleError(record)
 
 
 def _fmi_names(message: str, line: str) -> str:

@@ -169,3 +169,53 @@ def test_the_scenario_selects_the_modal_catenary_for_every_driver(cache, four_sp
     assert in_process.record["fmu_parameters"]["catenary"]["model"] == "modal"
     np.testing.assert_allclose(in_process.ts.contact_force_N, direct.ts.contact_force_N,
                                atol=1e-6)
+
+
+@pytest.mark.parametrize("driver", ["fmu", "direct"])
+def test_a_new_lines_eigen_analysis_is_shown_as_it_runs(four_spans, tmp_path, monkeypatch,
+                                                         capsys, driver):
+    """The first modal run of a line computes its modes (seconds to minutes): the command line
+    says so while it runs, once, through the FMU (whose interpreter it shares) as directly;
+    the FMU also hands the notes to its host's FMI log. A second run reads the cache: silent."""
+    from orchestrator.cli import main
+    from orchestrator.runs.fmus import fmu_dir
+
+    monkeypatch.setenv("OCL_COSIM_CACHE", str(tmp_path / "cache"))
+    path = tmp_path / "modal.toml"
+    path.write_text(f'[line]\nfile = "{four_spans}"\n[[pantograph]]\npreset = "en50318-2002"\n'
+                    '[run]\nspeed_km_h = 300.0\nstart_m = 55.0\nend_m = 125.0\n'
+                    'catenary_model = "modal"\n[evaluation]\nspans = [2, 2]\n')
+    argv = ["run", str(path), "--driver", driver, "--out", str(tmp_path / "out"),
+            "--fmu-dir", str(fmu_dir())]
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    assert err.count("catenary: computing the line's modes up to 120 Hz") == 1, err
+    assert f"kept in {tmp_path / 'cache' / 'modes'}" in err
+    assert err.count("modal coordinates (the modes and the droppers' release shapes) in") == 1
+    assert err.index("computing the line's modes") < err.index("100 %")  # before the stepping
+    assert main(argv) == 0
+    assert "computing the line's modes" not in capsys.readouterr().err
+
+
+def test_the_catenary_fmu_hands_its_notes_to_the_hosts_log(four_spans, tmp_path, monkeypatch):
+    """In a host that is not the command line (fmpy here, nothing set up for Python logging),
+    the set-up's notes reach the FMI logger."""
+    import logging
+
+    from orchestrator.runs.fmus import fmu_dir, prepare_fmus
+    from orchestrator.slaves.opening import open_slave
+
+    monkeypatch.setenv("OCL_COSIM_CACHE", str(tmp_path / "cache"))
+    notes = logging.getLogger("ocl_cosim.progress")
+    monkeypatch.setattr(notes, "handlers", [])  # what the command line printed with: none
+    fmus = prepare_fmus(fmu_dir(), 1)
+    cat = open_slave(fmus["Catenary"], "catenary")
+    try:
+        cat.set_parameters({"line": four_spans, "model": "modal"})
+        cat.enter_initialization(0.0)
+        cat.get_real(["line_length"])  # the model is made when an output is first read
+        said = "\n".join(cat.last_log_lines())
+    finally:
+        cat.terminate()
+    assert "computing the line's modes up to 120 Hz" in said, said
+    assert "modal coordinates (the modes and the droppers' release shapes) in" in said

@@ -17,6 +17,7 @@ from importlib.metadata import entry_points
 
 from .. import __version__
 from . import build, export, inspect, optimize, run, sweep, validate
+from .progress import show_model_notes
 
 BUILT_IN = (build.register, run.register, sweep.register, optimize.register,
             validate.register, inspect.register, export.register)
@@ -49,6 +50,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level=(logging.WARNING, logging.INFO, logging.DEBUG)[min(args.verbose, 2)],
                         format="%(levelname)s %(name)s: %(message)s")
+    show_model_notes()
     if getattr(args, "handler", None) is None:
         parser.print_help()
         return 2

@@ -3,7 +3,10 @@ quarter otherwise (logs, pipes)."""
 
 from __future__ import annotations
 
+import logging
 import sys
+
+NOTES_LOGGER = "ocl_cosim.progress"  # the models' notes on long set-up work (e.g. modal.py)
 
 
 def progress_printer(label: str):
@@ -28,3 +31,26 @@ def say(*args, **kwargs) -> None:
 
 def error(message: str) -> None:
     print(f"error: {message}", file=sys.stderr, flush=True)
+
+
+class _Notes(logging.Handler):
+    """The models' notes (NOTES_LOGGER) on stderr as they come, indented like the progress; the
+    stream looked up at each note (tests replace sys.stderr)."""
+
+    ocl_notes = True
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            print(f"  {record.getMessage()}", file=sys.stderr, flush=True)
+        except Exception:  # noqa: BLE001 - logging's own way of reporting a broken handler
+            self.handleError(record)
+
+
+def show_model_notes() -> None:
+    """Print the models' notes on long set-up work (the eigen-analysis of a new line, a few
+    seconds to minutes) while it runs, whatever the -v level; once per process."""
+    notes = logging.getLogger(NOTES_LOGGER)
+    if not any(getattr(h, "ocl_notes", False) for h in notes.handlers):
+        notes.addHandler(_Notes())
+    notes.setLevel(logging.INFO)
+    notes.propagate = False  # not again through the root logger's handler (-v)
