@@ -8,7 +8,7 @@ unset, off, except where a process runs many runs (the sweeps' worker processes 
 Loading them costs ~0.9 s in each process (numba's import and its typing context, even with
 the compiled code cached) and they save a few per cent of a step: the seed study's 72-run grid
 on 2 cores with the modes cached, 125.5 s with the numpy step, 104 s with the kernels; one
-EN 50318 run through the FMUs, 2.3-2.4 s of stepping either way, the whole command ~0.7 s
+EN 50318 run through the FMUs, 0-10 % of its 2.2-2.5 s of stepping, the whole command 0.4-0.9 s
 longer with them (docs/fast_catenary.md, "Cost"). Compiling them costs ~10 s once per machine
 and version of modal_numba.py: the kernels are imported from a copy of that file in the
 machine's cache, beside which numba keeps what it compiled (`_load_kernels`).
