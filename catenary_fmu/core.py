@@ -214,6 +214,11 @@ class CatenaryStepper:
             pred = self._pred
             if self.dyn.commit(pred, f1):  # the predicted step: its end values are affine in f1
                 heights = (pred.w_free + pred.G @ f1, pred.v_free + pred.H @ f1)
+                # the positions the committed step ended at (within 1 nm of x1): the next
+                # prediction starts from them, so the model finds their tables made (the modal
+                # core's position tables, the start loads' term) instead of making them again
+                # for positions a rounding apart
+                x1 = pred.x1
             else:
                 self.dyn.step(dt, x, x1, f, f1)  # a dropper changed state: solve it exactly
         else:
