@@ -185,6 +185,28 @@ def test_the_executable_counts_the_command_from_its_process_start(runs, tmp_path
         assert float(age) >= 0.3 - 0.011  # /proc's start time has 10 ms ticks
 
 
+def test_the_command_clock_falls_back_to_its_import_without_a_plausible_process_start(
+        monkeypatch):
+    """Where /proc cannot say when the process started (not Linux), or says something
+    implausible (another time namespace's clock), the command counts from the clock module's
+    import, which the executable does first; a command called from Python counts from its
+    call."""
+    import time
+
+    from orchestrator.runs import clock
+
+    for age in (None, 1e7):
+        monkeypatch.setattr(clock, "process_age_s", lambda age=age: age)
+        assert clock.process_started() == clock._IMPORTED
+    monkeypatch.setattr(clock, "process_age_s", lambda: 0.25)
+    assert clock.process_started() == pytest.approx(time.perf_counter() - 0.25, abs=0.05)
+    monkeypatch.setattr(clock, "_COMMAND", {})
+    before = time.perf_counter()
+    assert before <= clock.command_started() <= time.perf_counter()
+    clock.mark_command_start(123.0)
+    assert clock.command_started() == 123.0
+
+
 def test_the_drivers_agree_on_the_statistics(runs):
     a, b = (json.loads((runs[d][0] / "metrics.json").read_text())["pantographs"][0]
             for d in ("fmu", "direct"))

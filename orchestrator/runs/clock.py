@@ -24,12 +24,19 @@ def process_age_s() -> float | None:
         return None
 
 
+PLAUSIBLE_START_S = 30.0  # a command's process is at most this much older than its import here
+
+
 def process_started() -> float:
-    """The process's start on the `time.perf_counter()` clock (where /proc is missing: when
-    this module was imported, after the interpreter's start and the first imports)."""
+    """The process's start on the `time.perf_counter()` clock; where /proc is missing, or its
+    start time is not plausible (a clock of another time namespace: older than this module's
+    import by more than PLAUSIBLE_START_S), when this module was imported (after the
+    interpreter's start and the first imports)."""
     now = time.perf_counter()
     age = process_age_s()
-    return now - age if age is not None else _IMPORTED
+    if age is None or age > now - _IMPORTED + PLAUSIBLE_START_S:
+        return _IMPORTED
+    return now - age
 
 
 def mark_command_start(t: float) -> None:
