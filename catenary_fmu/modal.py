@@ -72,6 +72,17 @@ CACHE_VERSION = 2  # bump when what is cached or how it is computed changes
 DENSE_MAX_DOFS = 2500  # up to this size the dense generalised eigensolver is the faster one
 SLICE_MODES = 160  # eigenpairs per shift-invert slice: only the eigensolver's speed depends on it
 STEP_REACH = 50.0  # decay lengths of S^-1 beyond which one step's compliance is zero (e^-50)
+# The droppers' free elongations B^T u_free (their slack test, every step) from a float32 copy
+# of B^T: half the bytes of the step's largest pass (1.5 MB at EN 50318), which is what the step
+# costs on a machine whose 2 MB L2 it overflows (docs/fast_catenary.md). Its rounding is
+# bounded per dropper by BT32_SAFETY (m + 2) 2^-24 ||b_d|| ||u_free|| (Higham's bound of a
+# float32 dot product of length m plus the rounding of both factors to float32, doubled) times
+# sum_j |b_dj u_j|, itself bounded by sum_k ||b_d,k|| ||u_k|| over BT32_BLOCKS blocks of modes
+# (Cauchy-Schwarz per block: 2-3 times the sum at EN 50318, the whole-vector form 400 times;
+# about 0.1 N); a dropper whose force lies within that bound of zero is tested with its float64
+# row instead (_FreeElongations), so every slack decision is the float64 product's.
+BT32_SAFETY = 2.0
+BT32_BLOCKS = 32
 
 
 def cache_dir() -> Path | None:
@@ -243,6 +254,11 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         b_rows = where[np.where(self._b_idx >= 0, self._b_idx, n)]
         self.BmT = np.ascontiguousarray(np.einsum("dj,djm->dm", self._b_val, ext[b_rows]))
         self.Bm = np.ascontiguousarray(self.BmT.T)
+        self.BmT32 = self.BmT.astype(np.float32)  # the slack test's pass (BT32_SAFETY)
+        self._bt32_starts = np.unique(np.linspace(0, m, BT32_BLOCKS + 1).astype(int)[:-1])
+        self._bt32_bound = ((BT32_SAFETY * (m + 2) * 2.0 ** -24) * self.k_d[:, None]
+                            * np.sqrt(np.add.reduceat(self.BmT * self.BmT, self._bt32_starts,
+                                                      axis=1)))  # (D, blocks): N per ||u_k||
         self._mops: dict[float, _ModalOperator] = {}
         self._at_cache: dict[bytes, _At] = {}
         self._el_cache: dict[int, tuple] = {}
@@ -666,23 +682,26 @@ class ModalCatenaryDynamics(CatenaryDynamics):
                 loaded = self._all_loaded[P] = np.ones(P, bool)
         else:
             loaded = np.asarray(loaded, bool)
-        Xf, bt_free, pos, wv = self._free_step(st, tab, x0, x1, f0, loaded)
+        Xf, elong, pos, wv = self._free_step(st, tab, x0, x1, f0, loaded)
+        bt_free = elong.bt
         if st.slack.tobytes() == self._no_slack:
             return Prediction(dt=dt, x1=x1, w_free=pos.static + wv[:, 0], v_free=wv[:, 1],
                               G=pos.G0, H=pos.H0,
-                              _parts=(st, Xf, pos, None, tab, x1, bt_free, pos.btZa0))
+                              _parts=(st, Xf, pos, None, tab, x1, bt_free, pos.btZa0, elong,
+                                      None))
         # slack droppers (Woodbury, in the space of the s slack droppers): their removed forces
         # and stiffness give the correction Z_s (zc0 + corr1 f1) of the end acceleration;
         # zc0 is affine in [u; v; a; a0], corr1 in the unit end loads
         sl = self._slack_set(tab, st.slack)
         X4 = self._stacked4(st)
         if self.use_kernels:
-            w_free, v_free, G, H, bt_free, btZa, Cm = modal_kernels.slack_step(
+            w_free, v_free, G, H, corr, btZa, Cm = modal_kernels.slack_step(
                 sl.h0, sl.K1, sl.W, self.BmT, sl.idx, tab.cu, X4, Xf, sl.W1, pos.pz, pos.pzl,
                 sl.bBtZs, bt_free, pos.btZa0, pos.phiZa0, pos.near, pos.Rl, pos.static, wv,
                 tab.bdt2, tab.gdt)
             return Prediction(dt=dt, x1=x1, w_free=w_free, v_free=v_free, G=G, H=H,
-                              _parts=(st, Xf, pos, (sl, Cm), tab, x1, bt_free, btZa))
+                              _parts=(st, Xf, pos, (sl, Cm), tab, x1, bt_free + corr, btZa,
+                                      elong, corr))
         if sl.Q is None:
             self._slack_set_numpy(tab, sl)
         X4[3] = Xf[2]
@@ -698,20 +717,16 @@ class ModalCatenaryDynamics(CatenaryDynamics):
                           v_free=wv[:, 1] + tab.gdt * PC[:, 0], G=tab.bdt2 * phiZa + pos.Rl,
                           H=tab.gdt * phiZa,
                           _parts=(st, Xf, pos, (sl, Cm), tab, x1, bt_free + BC[:, 0],
-                                  pos.btZa0 + BC[:, 1:]))
+                                  pos.btZa0 + BC[:, 1:], elong, BC[:, 0]))
 
     def commit(self, pred: Prediction, f1, force: bool = False) -> bool:
         """As `CatenaryDynamics.commit` (one slack test instead of two)."""
-        st, Xf, pos, fix, tab, x1, bt_free, btZa = pred._parts
+        st, Xf, pos, fix, tab, x1 = pred._parts[:6]
         if st is not self._state:
             raise DynamicsError("commit() of a prediction made from another state")
         f1 = _vec(f1)
-        if self.use_kernels:
-            slack, changed = modal_kernels.slack_test(self.N0, self.k_d, bt_free, btZa, f1,
-                                                      st.slack)
-        else:
-            slack = self._slack_test(bt_free, btZa, f1)
-            changed = slack.tobytes() != st.slack.tobytes()
+        slack = self._slack_after(pred, f1)
+        changed = slack.tobytes() != st.slack.tobytes()
         if not force and changed:
             self._state = CatenaryState(time=st.time, u=st.u, v=st.v, a=st.a, slack=slack,
                                         load_x=st.load_x, load_f=st.load_f)
@@ -745,28 +760,31 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         """As `CatenaryDynamics.refine`."""
         st = pred._parts[0]
         f1 = _vec(f1)
-        if self.use_kernels:
-            slack, changed = modal_kernels.slack_test(self.N0, self.k_d, pred._parts[6],
-                                                      pred._parts[7], f1, st.slack)
-        else:
-            slack = self._slack_test(pred._parts[6], pred._parts[7], f1)
-            changed = slack.tobytes() != st.slack.tobytes()
-        if not changed:
+        slack = self._slack_after(pred, f1)
+        if slack.tobytes() == st.slack.tobytes():
             return True
         self._state = CatenaryState(time=st.time, u=st.u, v=st.v, a=st.a, slack=slack,
                                     load_x=st.load_x, load_f=st.load_f)
         return False
 
-    def _slack_test(self, bt_free, btZa, f1) -> np.ndarray:
-        """Which droppers a step with end forces f1 leaves slack."""
+    def _slack_after(self, pred: Prediction, f1: np.ndarray) -> np.ndarray:
+        """Which droppers a step with end forces f1 leaves slack: N0 + k (b^T u_free + the
+        slack correction + B^T Z_a f1) < 0, with b^T u_free from the float32 pass and, for the
+        droppers whose force lies within that pass's rounding bound of zero, from their float64
+        rows (BT32_SAFETY): the decisions of the float64 product."""
+        bt_free, btZa, elong, corr = pred._parts[6:10]
         e = btZa @ f1
         e += bt_free
         e *= self.k_d
         e += self.N0
+        near = np.abs(e) <= elong.bound
+        if near.any():
+            idx = np.flatnonzero(near)
+            elong.make_exact(self.BmT, idx)
+            if bt_free is not elong.bt:  # this prediction's own: the exact rows plus its part
+                bt_free[idx] = elong.bt[idx] + corr[idx]
+            e[idx] = (btZa[idx] @ f1 + bt_free[idx]) * self.k_d[idx] + self.N0[idx]
         return e < 0.0
-
-    def _slack_after(self, pred: Prediction, f1: np.ndarray) -> np.ndarray:
-        return self._slack_test(pred._parts[6], pred._parts[7], f1)
 
     def _end_state(self, pred: Prediction, f1: np.ndarray):
         st, Xf, pos, fix, tab = pred._parts[:5]
@@ -809,8 +827,8 @@ class ModalCatenaryDynamics(CatenaryDynamics):
             phi0 = self._position(tab, x0, loaded).phi if start else pos.phi
             Xf = np.empty((3, self.n_dofs))
             wv = np.empty((x1.size, 2))
-            bt = modal_kernels.free_step(X4, tab.op.PX, tab.A4, f0, phi0, tab.op.s_inv_af,
-                                         x0.size if start else 0, self.BmT, pos.phi, Xf, wv)
+            modal_kernels.free_step(X4, tab.op.PX, tab.A4, f0, phi0, tab.op.s_inv_af,
+                                    x0.size if start else 0, pos.phi, Xf, wv)
         else:
             a0 = X4[3]
             np.einsum("km,km->m", tab.op.PX, X4[:3], out=a0)
@@ -825,11 +843,17 @@ class ModalCatenaryDynamics(CatenaryDynamics):
                 else:
                     a0 += f0 @ (pos0.phi * tab.op.s_inv_af)
             Xf = tab.A4 @ X4
-            bt = self.BmT @ Xf[0]
             wv = pos.phi @ Xf[:2].T
-        out = (Xf, bt, pos, wv)
+        out = (Xf, self._free_elongations(Xf[0]), pos, wv)
         self._fbase = (st, key, out)
         return out
+
+    def _free_elongations(self, uf: np.ndarray) -> "_FreeElongations":
+        """The droppers' b^T u_free from the float32 copy of B^T, with its rounding bound in N
+        per dropper (BT32_SAFETY)."""
+        norms = np.sqrt(np.add.reduceat(uf * uf, self._bt32_starts))  # ||u_k|| per block
+        return _FreeElongations((self.BmT32 @ uf.astype(np.float32)).astype(np.float64), uf,
+                                self._bt32_bound @ norms)
 
     def _step_tables(self, dt: float) -> "_StepTables":
         op = self.operator(dt)
@@ -1031,6 +1055,24 @@ class _Position(NamedTuple):
     key: bytes  # the positions' bytes
     all_loaded: bool
     loaded: np.ndarray
+
+
+class _FreeElongations:
+    """The droppers' elongations b^T u_free of one free step: `bt` from the float32 copy of
+    B^T, made float64 row by row for the droppers a slack test finds within `bound` (N) of
+    zero (`make_exact`; shared by the predictions of the step's active-set iterations)."""
+
+    __slots__ = ("bt", "uf", "bound", "exact")
+
+    def __init__(self, bt: np.ndarray, uf: np.ndarray, bound: np.ndarray):
+        self.bt, self.uf, self.bound = bt, uf, bound
+        self.exact = np.zeros(bt.size, bool)
+
+    def make_exact(self, BmT: np.ndarray, idx: np.ndarray) -> None:
+        todo = idx[~self.exact[idx]]
+        if todo.size:
+            self.bt[todo] = BmT[todo] @ self.uf
+            self.exact[todo] = True
 
 
 @dataclass

@@ -1,5 +1,5 @@
 """Compiled kernels of the modal catenary's step (modal.py): with numba installed (the `fast`
-extra: `pip install ocl-cosim[fast]`) the step's passes over the modes can run as five compiled
+extra: `pip install ocl-cosim[fast]`) the step's passes over the modes can run as four compiled
 kernels instead of numpy calls; the numpy step gives the same numbers to round-off
 (tests/test_modal_step.py runs both against the reference).
 
@@ -40,7 +40,7 @@ def enabled() -> bool:
     yes, true); unset or anything else: off."""
     return INSTALLED and os.environ.get(SWITCH, "").strip().lower() in ("1", "on", "yes", "true")
 
-KERNELS = ("free_step", "slack_step", "slack_test", "commit_step", "uplift")
+KERNELS = ("free_step", "slack_step", "commit_step", "uplift")
 
 
 def __getattr__(name: str):

@@ -9,10 +9,11 @@ import numpy as np
 _jit = numba.njit(cache=True, fastmath=True, nogil=True)
 
 @_jit
-def free_step(X4, PX, A4, f0, phi0, saf, n_start, BmT, phi, Xf, wv):
+def free_step(X4, PX, A4, f0, phi0, saf, n_start, phi, Xf, wv):
     """The all-taut free end state Xf = [u_free; v_free; a0] of a step from the state
     X4[:3] = [u; v; a]: a0 = PX . [u; v; a] + a_f S^-1 phi0^T f0 (the first n_start loads'
-    start forces); returns B^T u_free and puts phi @ [u_free, v_free] in wv (P, 2)."""
+    start forces); puts phi @ [u_free, v_free] in wv (P, 2). (The droppers' B^T u_free is
+    modal.py's, from the float32 copy of B^T.)"""
     m = X4.shape[1]
     P = phi.shape[0]
     a01, a02, a03 = A4[0, 1], A4[0, 2], A4[0, 3]
@@ -36,13 +37,13 @@ def free_step(X4, PX, A4, f0, phi0, saf, n_start, BmT, phi, Xf, wv):
         for p in range(P):
             wv[p, 0] += phi[p, i] * uf
             wv[p, 1] += phi[p, i] * vf
-    return np.dot(BmT, Xf[0])
 
 @_jit
 def slack_step(h0, K1, W, BmT, idx, cu, X4, Xf, W1, pz, pzl, bBtZs, bt_taut, btZa0,
                phiZa0, near, Rl, static, wv, bdt2, gdt):
     """The slack droppers' Woodbury correction of a prediction (modal.py, predict, _slack_set):
-    returns (w_free, v_free, G, H, bt_free, btZa, Cm) with Cm = [zc0, corr1]."""
+    returns (w_free, v_free, G, H, bt_corr, btZa, Cm) with Cm = [zc0, corr1] and bt_corr the
+    correction of the droppers' free elongations bt_taut (their sum is the prediction's)."""
     s = idx.size
     m = X4.shape[1]
     P = pz.shape[0]
@@ -89,36 +90,19 @@ def slack_step(h0, K1, W, BmT, idx, cu, X4, Xf, W1, pz, pzl, bBtZs, bt_taut, btZ
             z = phiZa0[p, q] + (PC[p, 1 + q] if near[p, q] else 0.0)
             G[p, q] = bdt2 * z + Rl[p, q]
             H[p, q] = gdt * z
-    bt_free = np.empty(D)
+    bt_corr = np.empty(D)
     btZa = np.empty((D, P))
     for d in range(D):
-        c = bt_taut[d]
+        c = 0.0
         for j in range(s):
             c += bBtZs[d, j] * Cm[j, 0]
-        bt_free[d] = c
+        bt_corr[d] = c
         for q in range(P):
             c = btZa0[d, q]
             for j in range(s):
                 c += bBtZs[d, j] * Cm[j, 1 + q]
             btZa[d, q] = c
-    return w_free, v_free, G, H, bt_free, btZa, Cm
-
-@_jit
-def slack_test(N0, k_d, bt, btZa, f1, old):
-    """(which droppers a step with end forces f1 leaves slack, whether that differs from
-    old)."""
-    D = N0.size
-    P = f1.size
-    out = np.empty(D, np.bool_)
-    changed = False
-    for d in range(D):
-        e = bt[d]
-        for p in range(P):
-            e += btZa[d, p] * f1[p]
-        out[d] = N0[d] + k_d[d] * e < 0.0
-        if out[d] != old[d]:
-            changed = True
-    return out, changed
+    return w_free, v_free, G, H, bt_corr, btZa, Cm
 
 @_jit
 def commit_step(X4, Xf, phi, s1, f1, Z, idx, Cm, A4, X1):

@@ -148,10 +148,10 @@ def test_predictions_and_roll_back_give_the_reference_numbers(statics, kernels):
 KERNEL_PROBE = r"""
 import numpy as np
 from catenary_fmu import modal_kernels
-step = modal_kernels.slack_test
-slack, changed = step(np.ones(2), np.ones(2), np.array([-2.0, 0.0]), np.zeros((2, 1)),
-                      np.zeros(1), np.zeros(2, bool))  # compiled (and cached) here
-assert slack.tolist() == [True, False] and changed
+step = modal_kernels.uplift
+out = step(np.array([[1.0, 2.0], [0.0, 1.0]]), np.array([1.0, 1.0]), np.ones((2, 1)),
+           np.array([0.5]))  # compiled (and cached) here
+assert out.tolist() == [3.5, 1.5]
 print(step.__module__, type(step).__name__)
 """
 
@@ -211,3 +211,72 @@ def test_the_catenary_does_not_import_numba():
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                           timeout=300, cwd=Path(__file__).resolve().parents[1])
     assert done.stdout.strip() == "False", done.stderr
+
+
+def _run_states(dyn, n=400, x0=(40.0, 80.0), speed=83.3):
+    """(u, slack) after every step of the two-load drive of test_step_gives_the_reference_numbers."""
+    dt, x = 1e-3, np.array(x0)
+    f = _forces(0, x.size)
+    dyn.initialize(x, f)
+    out = []
+    for i in range(1, n + 1):
+        x1, f1 = x + speed * dt, _forces(i, x.size)
+        dyn.step(dt, x, x1, f, f1)
+        out.append((dyn.get_state().u.copy(), dyn.slack.copy()))
+        x, f = x1, f1
+    return out
+
+
+@pytest.mark.parametrize("kernels", KERNELS)
+def test_the_float32_slack_test_decides_as_the_float64_product(statics, monkeypatch, kernels):
+    """The droppers' free elongations come from a float32 copy of B^T (half the step's largest
+    pass) with a bound on their rounding; a dropper whose force lies within it of zero is
+    tested with its float64 row. Against the float64 product (bound 0), the run is bit for bit
+    the same (the elongations enter only the decisions), and it stays so when every
+    elongation is pushed by up to 0.9 of its bound, alternately up and down: the worst
+    rounding the bound allows cannot change a decision."""
+    from catenary_fmu import modal
+
+    def exact(self, uf):
+        return modal._FreeElongations(self.BmT @ uf, uf, np.zeros(self.k_d.size))
+
+    def pushed(self, uf):
+        el = original(self, uf)
+        sign = np.where(np.arange(el.bt.size) % 2 == 0, 1.0, -1.0)
+        el.bt += sign * 0.9 * el.bound / self.k_d  # elongation of 0.9 of the bound (N -> m)
+        return el
+
+    original = modal.ModalCatenaryDynamics._free_elongations
+    runs = {}
+    for name, method in (("float32", original), ("float64", exact), ("pushed", pushed)):
+        monkeypatch.setattr(modal.ModalCatenaryDynamics, "_free_elongations", method)
+        fast = ModalCatenaryDynamics.from_statics(statics)
+        fast.use_kernels = kernels
+        runs[name] = _run_states(fast)
+    ref = runs["float64"]
+    assert sum(int(s.sum()) for _, s in ref) > 100  # droppers went slack and taut again
+    for name in ("float32", "pushed"):
+        for (u, s), (u_ref, s_ref) in zip(runs[name], ref):
+            np.testing.assert_array_equal(s, s_ref)
+            np.testing.assert_array_equal(u, u_ref)
+    # and the push does reach droppers near zero (the guard is what keeps the decisions)
+    el = None
+
+    def spy(self, uf):
+        nonlocal el
+        el = pushed(self, uf)
+        return el
+
+    monkeypatch.setattr(modal.ModalCatenaryDynamics, "_free_elongations", spy)
+    fast = ModalCatenaryDynamics.from_statics(statics)
+    fast.use_kernels = kernels
+    made = 0
+    dt, x = 1e-3, np.array([40.0, 80.0])
+    f = _forces(0, 2)
+    fast.initialize(x, f)
+    for i in range(1, 401):
+        x1, f1 = x + 83.3 * dt, _forces(i, 2)
+        fast.step(dt, x, x1, f, f1)
+        made += int(el.exact.sum())
+        x, f = x1, f1
+    assert made > 0  # rows were tested in float64 because the float32 value was too near zero
