@@ -476,6 +476,14 @@ class CatenaryDynamics:
         zeros = np.zeros(self.n_dofs)
         self._state = CatenaryState(time=0.0, u=u, v=zeros.copy(), a=zeros.copy(), slack=slack)
         self._last = (np.atleast_1d(np.asarray(x, float)), np.atleast_1d(np.asarray(f, float)))
+        self.prepare_step(self.options.time_step_s)
+
+    def prepare_step(self, dt: float) -> None:
+        """What every step of length dt needs, made now rather than in the first step (the
+        factorisation and the unit-load responses: 0.3 s at EN 50318), so that a run's set-up,
+        not its stepping, carries it (as the FMU's static start does with its first
+        prediction)."""
+        self.operator(dt)
 
     def get_state(self) -> CatenaryState:
         return self._require().copy()

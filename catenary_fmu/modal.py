@@ -564,6 +564,12 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         self._last = (x, f)
         self._base = None
         self._fbase = self._rs_last = self._t1 = None
+        self.prepare_step(self.options.time_step_s)
+
+    def prepare_step(self, dt: float) -> None:
+        """As `CatenaryDynamics.prepare_step`: the modal operator and the step tables of dt
+        (0.14 s at EN 50318)."""
+        self._step_tables(dt)
 
     def _next_state(self, st, dt, u1, v1, a1, slack, x1, f1) -> CatenaryState:
         return CatenaryState(time=st.time + dt, u=u1, v=v1, a=a1, slack=slack, load_x=x1,
