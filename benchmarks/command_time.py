@@ -89,7 +89,8 @@ def main() -> None:
                   f" s{f' ({split})' if split else ''}  [{root}]")
         if "compare" in roots:
             a, c = best[(model, "this")], best[(model, "compare")]
-            print(f"  {model:6} compare / this: whole command {c['process_s'] / a['process_s']:.2f}x, "
+            print(f"  {model:6} compare / this: whole command "
+                  f"{c['process_s'] / a['process_s']:.2f}x, "
                   f"stepping {c['stepping_s'] / a['stepping_s']:.2f}x")
 
 

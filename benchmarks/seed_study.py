@@ -8,7 +8,8 @@ eigen-analysis of each distinct line, one per tension class and pre-sag; cached 
 $OCL_COSIM_CACHE, so a second modal pass shows the cached cost: --modal-twice).
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/seed_study.py [--grid quick|seed] [--workers 2]
-        [--modal-twice] [--no-full]   (OCL_COSIM_NUMBA=0: the workers' modal step without its compiled kernels)
+        [--modal-twice] [--no-full]
+    (OCL_COSIM_NUMBA=0: the workers' modal step without its compiled kernels)
 
 --grid quick: base class, 200 and 330 km/h, pre-sag 0 / 0.2 / 0.5 (6 runs, a few minutes);
 --grid seed: the shipped study file's 72 runs (about 14 min with the full model on 2 cores).

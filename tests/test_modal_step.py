@@ -214,7 +214,7 @@ def test_the_catenary_does_not_import_numba():
 
 
 def _run_states(dyn, n=400, x0=(40.0, 80.0), speed=83.3):
-    """(u, slack) after every step of the two-load drive of test_step_gives_the_reference_numbers."""
+    """(u, slack) after every step of test_step_gives_the_reference_numbers' two-load drive."""
     dt, x = 1e-3, np.array(x0)
     f = _forces(0, x.size)
     dyn.initialize(x, f)
