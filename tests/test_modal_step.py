@@ -260,23 +260,15 @@ def test_the_float32_slack_test_decides_as_the_float64_product(statics, monkeypa
             np.testing.assert_array_equal(s, s_ref)
             np.testing.assert_array_equal(u, u_ref)
     # and the push does reach droppers near zero (the guard is what keeps the decisions)
-    el = None
+    made = []
 
     def spy(self, uf):
-        nonlocal el
-        el = pushed(self, uf)
-        return el
+        made.append(pushed(self, uf))
+        return made[-1]
 
     monkeypatch.setattr(modal.ModalCatenaryDynamics, "_free_elongations", spy)
     fast = ModalCatenaryDynamics.from_statics(statics)
     fast.use_kernels = kernels
-    made = 0
-    dt, x = 1e-3, np.array([40.0, 80.0])
-    f = _forces(0, 2)
-    fast.initialize(x, f)
-    for i in range(1, 401):
-        x1, f1 = x + 83.3 * dt, _forces(i, 2)
-        fast.step(dt, x, x1, f, f1)
-        made += int(el.exact.sum())
-        x, f = x1, f1
+    _run_states(fast)
+    made = sum(int(el.exact.sum()) for el in made)
     assert made > 0  # rows were tested in float64 because the float32 value was too near zero
