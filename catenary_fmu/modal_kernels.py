@@ -21,6 +21,7 @@ from __future__ import annotations
 import hashlib
 import importlib
 import importlib.util
+import logging
 import os
 import sys
 from pathlib import Path
@@ -73,6 +74,9 @@ def _load_kernels():
                 partial = target.with_name(f".{name}.{os.getpid()}.partial")
                 partial.write_bytes(text)
                 os.replace(partial, target)
+                logging.getLogger("ocl_cosim.progress").info(
+                    "catenary: compiling the modal step's kernels (about 10 s, once per machine "
+                    "and version; kept in %s)", target.parent)
             spec = importlib.util.spec_from_file_location(name, target)
             module = importlib.util.module_from_spec(spec)
             sys.modules[name] = module

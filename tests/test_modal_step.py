@@ -146,7 +146,9 @@ def test_predictions_and_roll_back_give_the_reference_numbers(statics, kernels):
 
 
 KERNEL_PROBE = r"""
+import logging
 import numpy as np
+logging.basicConfig(level=logging.INFO, format="%(message)s")
 from catenary_fmu import modal_kernels
 step = modal_kernels.uplift
 out = step(np.array([[1.0, 2.0], [0.0, 1.0]]), np.array([1.0, 1.0]), np.ones((2, 1)),
@@ -182,6 +184,7 @@ def test_compiled_kernels_load_from_the_machines_cache(tmp_path, cache):
     tag = hashlib.sha256(source).hexdigest()[:16]
     if cache == "folder":
         assert module == f"ocl_modal_numba_{tag}"
+        assert "compiling the modal step's kernels" in done.stderr  # said while it happens
         assert (root / "kernels" / f"ocl_modal_numba_{tag}.py").read_bytes() == source
         assert list((root / "kernels" / "__pycache__").glob("*.nbi"))  # numba's index
     else:
