@@ -668,6 +668,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         # the compiled kernels where they are switched on (modal_kernels.py), else numpy calls
         self.use_kernels = modal_kernels.enabled()
         self._no_idx = np.zeros(0, np.int64)
+        self._scratch = np.empty(self.n_dofs)  # _free_step's
         self._no_cm = np.zeros((0, 1))
         self._el_row0 = None  # _step_tables
 
@@ -838,8 +839,13 @@ class ModalCatenaryDynamics(CatenaryDynamics):
             modal_kernels.free_step(X4, tab.op.PX, tab.A4, f0, phi0, tab.op.s_inv_af,
                                     x0.size if start else 0, pos.phi, Xf, wv)
         else:
-            a0 = X4[3]
-            np.einsum("km,km->m", tab.op.PX, X4[:3], out=a0)
+            a0 = X4[3]  # PX . [u; v; a], term by term (einsum: the same sums, 3x the time)
+            PX, tmp = tab.op.PX, self._scratch
+            np.multiply(PX[0], X4[0], out=a0)
+            np.multiply(PX[1], X4[1], out=tmp)
+            a0 += tmp
+            np.multiply(PX[2], X4[2], out=tmp)
+            a0 += tmp
             if start:
                 pos0 = self._position(tab, x0, loaded)
                 t1 = self._t1  # the last commit's (1 - a_f) S^-1 phi^T f1: the same if a_f = 1/2
