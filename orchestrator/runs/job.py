@@ -54,7 +54,7 @@ class Job:
             stop: Callable[[], bool] | None = None, say: Callable[[str], None] = log.info,
             started: float | None = None) -> Written:
         """The run and its files. `started`: when the command began on the perf_counter clock
-        (`clock.process_started()` for a command line; default now): run.json's
+        (`clock.command_started()` for a command line; default now): run.json's
         command_wall_time_s counts from there to its own writing, and `times_s` splits it
         (start: interpreter, imports, scenario; fmus: FMUs checked or built; set_up: FMUs
         loaded, models made, static start; stepping; outputs: time series, statistics,
@@ -81,8 +81,10 @@ class Job:
         record.update(outcome.record)
         t1 = time.perf_counter()
         record["wall_time_s"] = t1 - t0
+        stepping = outcome.ts.info.get("wall_time_s") if outcome.ts is not None else None
         record["times_s"] = {"start": t_job - t_command, "fmus": t0 - t_job,
-                             "set_up": None, "stepping": None, "outputs": None}
+                             "set_up": None if stepping is None else t1 - t0 - stepping,
+                             "stepping": stepping, "outputs": None}  # outputs: write_run's
         return write_run(s, outcome, record, self.folder, t_command, t1)
 
 

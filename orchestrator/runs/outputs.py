@@ -204,7 +204,7 @@ def write_run(scenario: Scenario, outcome: Outcome, record: dict, folder: Result
     """Everything the run produced (also after a failure or an interruption), staged and then
     placed; `record` (run.json) gets the run's times, master and files. With `started` (the
     command's start, perf_counter clock) and `run_ended`, command_wall_time_s counts from the
-    start to run.json's writing, and record["times_s"] gets set_up, stepping and outputs."""
+    start to run.json's writing, and record["times_s"] (Job.run's) gets the outputs' time."""
     ts, out = outcome.ts, folder.staging
     status, error, metrics, written, warnings = outcome.status, outcome.error, None, [], []
     if ts is not None and ts.time_s.size:
@@ -244,13 +244,8 @@ def write_run(scenario: Scenario, outcome: Outcome, record: dict, folder: Result
     if started is not None:
         now = time.perf_counter()
         record["command_wall_time_s"] = now - started
-        times = record.setdefault("times_s", {})
-        stepping = record.get("stepping_wall_time_s")
-        if run_ended is not None:
-            times["outputs"] = now - run_ended
-            if stepping is not None and "wall_time_s" in record:
-                times["set_up"] = record["wall_time_s"] - stepping
-        times["stepping"] = stepping
+        if run_ended is not None and "times_s" in record:
+            record["times_s"]["outputs"] = now - run_ended
     write_json(out / "run.json", record)
     placed = folder.place(status)
     return Written(placed, record["files"], metrics, status, code, error, warnings, record)
