@@ -56,16 +56,14 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
 from . import modal_kernels
-from .cache import cache_root
+from .cache import PROGRESS_LOGGER, cache_root
 from .dynamics import (BandedCholesky, CatenaryDynamics, CatenaryState, DynamicsError,
                        DynamicsOptions, DynamicSetup, Prediction)
 
 log = logging.getLogger(__name__)
-# Notes for the user on long set-up work (a new line's eigen-analysis: 20 s for a seed line,
-# 15 min for a 2.4 km one), INFO: the logger's name is the contract with whatever runs the
-# model (the ocl-cosim command line prints it as it comes; the catenary FMU also hands it to
-# its host's FMI logger)
-progress = logging.getLogger("ocl_cosim.progress")
+# notes for the user on a new line's eigen-analysis (20 s for a seed line, 15 min for a 2.4 km
+# one; cache.py)
+progress = logging.getLogger(PROGRESS_LOGGER)
 PROGRESS_EVERY_S = 5.0  # at most one note per this many seconds
 
 CACHE_VERSION = 2  # bump when what is cached or how it is computed changes
@@ -75,12 +73,12 @@ STEP_REACH = 50.0  # decay lengths of S^-1 beyond which one step's compliance is
 # The droppers' free elongations B^T u_free (their slack test, every step) from a float32 copy
 # of B^T: half the bytes of the step's largest pass (1.5 MB at EN 50318), which is what the step
 # costs on a machine whose 2 MB L2 it overflows (docs/fast_catenary.md). Its rounding is
-# bounded per dropper by BT32_SAFETY (m + 2) 2^-24 ||b_d|| ||u_free|| (Higham's bound of a
-# float32 dot product of length m plus the rounding of both factors to float32, doubled) times
-# sum_j |b_dj u_j|, itself bounded by sum_k ||b_d,k|| ||u_k|| over BT32_BLOCKS blocks of modes
-# (Cauchy-Schwarz per block: 2-3 times the sum at EN 50318, the whole-vector form 400 times;
-# about 0.1 N); a dropper whose force lies within that bound of zero is tested with its float64
-# row instead (_FreeElongations), so every slack decision is the float64 product's.
+# bounded per dropper by BT32_SAFETY (m + 2) 2^-24 sum_j |b_dj u_j| (Higham's bound of a float32
+# dot product of length m plus the rounding of both factors to float32, doubled), the sum
+# itself bounded by sum_k ||b_d,k|| ||u_k|| over BT32_BLOCKS blocks of modes (Cauchy-Schwarz per
+# block: 2-3 times the sum at EN 50318, over the whole vector 400 times); the bound is about
+# 0.1-0.9 N, and a dropper whose force lies within it of zero is tested with its float64 row
+# instead (_FreeElongations), so every slack decision is the float64 product's.
 BT32_SAFETY = 2.0
 BT32_BLOCKS = 32
 

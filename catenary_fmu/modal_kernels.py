@@ -26,7 +26,7 @@ import os
 import sys
 from pathlib import Path
 
-from .cache import cache_root
+from .cache import PROGRESS_LOGGER, cache_root
 
 # numba is imported only when a kernel is first used (a modal model's first step): importing
 # it costs ~0.5 s in every process that loads the catenary (each FMU instance's host too), and
@@ -74,7 +74,7 @@ def _load_kernels():
                 partial = target.with_name(f".{name}.{os.getpid()}.partial")
                 partial.write_bytes(text)
                 os.replace(partial, target)
-                logging.getLogger("ocl_cosim.progress").info(
+                logging.getLogger(PROGRESS_LOGGER).info(
                     "catenary: compiling the modal step's kernels (about 10 s, once per machine "
                     "and version; kept in %s)", target.parent)
             spec = importlib.util.spec_from_file_location(name, target)

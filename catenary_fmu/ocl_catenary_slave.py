@@ -226,7 +226,7 @@ class Catenary(kit.Slave):
             return self._stepper
         core = self._core
         notes = _FmiNotes(self)  # the set-up's notes (a new line's modes) to the host's log too
-        progress = logging.getLogger(PROGRESS_LOGGER)
+        progress = logging.getLogger(importlib.import_module(CORE + ".cache").PROGRESS_LOGGER)
         progress.addHandler(notes)
         if progress.level == logging.NOTSET:  # in a host that set nothing: the notes pass
             progress.setLevel(logging.INFO)
@@ -328,9 +328,6 @@ class Catenary(kit.Slave):
             self._start_key = (self._x.tobytes(), self._start_force().tobytes(),
                                self._speed.tobytes())
             self._prediction_copied = False  # the restored stepper predicts again when asked
-
-
-PROGRESS_LOGGER = "ocl_cosim.progress"  # the core's notes on long set-up work (modal.py)
 
 
 class _FmiNotes(logging.Handler):

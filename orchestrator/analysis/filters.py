@@ -4,8 +4,9 @@ parses the docstrings of its functions at import), 13 % of a whole `ocl-cosim ru
 for two functions. The same filter as scipy's `butter(order, fc, fs=fs, output="sos")` and
 `sosfiltfilt(sos, x)` with their defaults (odd extension of 3 * (2 * sections + 1 - first-order
 sections) samples at each end, the steady-state initial conditions of `sosfilt_zi`):
-tests/test_metrics.py holds the two to 1e-12 of the signal's size where scipy.signal is
-installed (it always is: scipy is a base dependency).
+tests/test_metrics.py holds the two to 1e-10 of the signal's size (measured 3e-14 at 20 Hz /
+1 kHz, 2e-11 at the extreme of order 8 at fc / fs = 1e-3) where scipy.signal is installed (it
+always is: scipy is a base dependency).
 
 Each second-order section is applied as the difference equation it is, y[n] + a1 y[n-1] +
 a2 y[n-2] = b0 x[n] + b1 x[n-1] + b2 x[n-2] with the initial state in the first two rows, one

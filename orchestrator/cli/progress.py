@@ -6,7 +6,9 @@ from __future__ import annotations
 import logging
 import sys
 
-NOTES_LOGGER = "ocl_cosim.progress"  # the models' notes on long set-up work (e.g. modal.py)
+# the models' notes on long set-up work: the name is their contract (catenary_fmu/cache.py),
+# written out here because the orchestrator does not import the model packages
+NOTES_LOGGER = "ocl_cosim.progress"
 
 
 def progress_printer(label: str):
