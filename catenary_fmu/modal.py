@@ -28,11 +28,11 @@ diagonal step matrix, as the full model does with its banded factor. The contact
 and velocity at x are the mode shapes interpolated at x with the elements' cubic Hermite
 functions (the full model's own interpolation).
 
-Modes: shift-invert Lanczos (scipy eigsh) over successive slices of the spectrum up to the
-cut-off, each slice accepting only the eigenvalues it has provably all of (the k nearest to its
-shift); dense LAPACK up to DENSE_MAX_DOFS. Cached on disk keyed by a hash of K, M, the rows kept
-and the cut-off (only the mode-shape rows the model reads: contact-wire DOFs, steady arms,
-dropper ends); see `cache_dir`.
+Modes: eigen.py (the line's pencil is banded: every eigenvalue from LAPACK's banded reduction,
+each mode below the cut-off by inverse iteration at its eigenvalue; dense LAPACK for small
+models, shift-invert Lanczos over slices of the spectrum where the pencil is not banded).
+Cached on disk keyed by a hash of K, M, the rows kept and the cut-off (only the mode-shape rows
+the model reads: contact-wire DOFs, steady arms, dropper ends); see `cache_dir`.
 
 Same protocol as `CatenaryDynamics` (initialize, predict, commit, refine, step, wire_height,
 wire_velocity, support_uplift, get_state / set_state); the state's u, v, a are modal coordinates.
@@ -53,22 +53,21 @@ from typing import NamedTuple
 import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
-import scipy.sparse.linalg as sla
 
 from . import modal_kernels
+from .eigen import EigenError, eigenmodes
 from .cache import PROGRESS_LOGGER, cache_root
 from .dynamics import (BandedCholesky, CatenaryDynamics, CatenaryState, DynamicsError,
                        DynamicsOptions, DynamicSetup, Prediction)
 
 log = logging.getLogger(__name__)
-# notes for the user on a new line's eigen-analysis (20 s for a seed line, 15 min for a 2.4 km
+# notes for the user on a new line's eigen-analysis (8 s for a seed line, 140 s for a 2.4 km
 # one; cache.py)
 progress = logging.getLogger(PROGRESS_LOGGER)
 PROGRESS_EVERY_S = 5.0  # at most one note per this many seconds
 
-CACHE_VERSION = 2  # bump when what is cached or how it is computed changes
-DENSE_MAX_DOFS = 2500  # up to this size the dense generalised eigensolver is the faster one
-SLICE_MODES = 160  # eigenpairs per shift-invert slice: only the eigensolver's speed depends on it
+CACHE_VERSION = 3  # bump when what is cached or how it is computed changes (3: eigen.py's
+#                   banded solver)
 STEP_REACH = 50.0  # decay lengths of S^-1 beyond which one step's compliance is zero (e^-50)
 # The droppers' free elongations B^T u_free (their slack test, every step) from a float32 copy
 # of B^T: half the bytes of the step's largest pass (1.5 MB at EN 50318), which is what the step
@@ -95,78 +94,6 @@ def _matrix_digest(h, A: sp.spmatrix) -> None:
     A.sort_indices()
     for arr in (np.asarray(A.shape), A.indptr, A.indices, A.data):
         h.update(np.ascontiguousarray(arr).tobytes())
-
-
-def eigenmodes(K: sp.spmatrix, M: sp.spmatrix, omega2_max: float,
-               slice_modes: int = SLICE_MODES,
-               dense_max_dofs: int = DENSE_MAX_DOFS,
-               report=None) -> tuple[np.ndarray, np.ndarray]:
-    """(omega^2 ascending, Phi mass-normalised) of every mode of K phi = omega^2 M phi with
-    omega^2 <= omega2_max. K must be positive definite (a held structure). `report(omega2,
-    count)`, if given, is called after each slice: every mode up to omega2 found, count so far.
-
-    Spectrum slicing: shift-invert Lanczos at a shift s returns the k eigenvalues nearest s, so
-    it has all of them in [s - r, s + r] (r: the distance of the farthest). Slices start at 0 and
-    move up; a slice whose interval leaves a gap above the part already covered is retried
-    with a nearer shift; each slice hands over at the middle of a gap between two of its
-    eigenvalues, so that no eigenvalue is taken twice or missed."""
-    K, M = sp.csc_matrix(K), sp.csc_matrix(M)
-    n = K.shape[0]
-    if n <= dense_max_dofs:  # small models: LAPACK on the dense pencil, every mode if asked
-        lam, Phi = scipy.linalg.eigh(K.toarray(), M.toarray(), subset_by_value=(-np.inf,
-                                                                               omega2_max))
-        if lam.size and lam[0] <= 0:
-            raise DynamicsError("the catenary has a mode of zero or negative stiffness: some "
-                                "part of it is not held")
-        return lam, Phi
-    k = int(min(slice_modes, n - 2))
-    if k < 1:
-        raise DynamicsError(f"eigenmodes: a model of {n} DOFs is too small for the sliced solver")
-    lams, vecs = [], []
-    covered = 0.0  # every eigenvalue <= covered is in lams
-    shift = 0.0
-    for _ in range(100 + 20 * n // max(k, 1)):  # far more slices than a spectrum needs
-        if covered >= omega2_max:
-            break
-        w, V = sla.eigsh(K, k=k, M=M, sigma=shift, which="LM")
-        order = np.argsort(w)
-        w, V = w[order], V[:, order]
-        r = float(np.max(np.abs(w - shift)))  # every eigenvalue within r of the shift is in w
-        if covered > 0.0 and shift - r > covered:  # a gap between the slices: shift down
-            shift = covered + 0.5 * (shift - covered)
-            continue
-        if w[-1] - shift >= r * (1.0 - 1e-12):
-            # the farthest found is above the shift: it may have an unfound twin at the same
-            # distance, so hand over in the gap below it
-            cut = 0.5 * (w[-1] + w[-2]) if w.size >= 2 else float(w[-1])
-        else:  # nothing unfound below shift + r: hand over between the last found and it
-            cut = 0.5 * (w[-1] + shift + r)
-        if cut <= covered:  # nothing new in this slice (a cluster below): look further up
-            shift = max(shift, float(w[-1])) + r
-            continue
-        cut = min(cut, omega2_max)
-        take = (w > covered) & (w <= cut) if covered > 0.0 else (w <= cut)
-        lams.append(w[take])
-        vecs.append(V[:, take])
-        covered = cut
-        if report is not None:
-            report(covered, sum(x.size for x in lams))
-        if len(w) < k:  # asked for all there are
-            break
-        shift = cut + 0.9 * r  # its interval, about as wide as this one, starts below `cut`
-    else:
-        raise DynamicsError(f"eigenmodes: the sliced eigensolver did not reach "
-                            f"{math.sqrt(omega2_max) / (2 * math.pi):g} Hz")
-    lam = np.concatenate(lams)
-    Phi = np.concatenate(vecs, axis=1)
-    order = np.argsort(lam)
-    lam, Phi = lam[order], Phi[:, order]
-    if lam.size and lam[0] <= 0:
-        raise DynamicsError("the catenary has a mode of zero or negative stiffness: some part "
-                            "of it is not held")
-    # eigsh returns M-orthonormal vectors per slice; normalise again for the other slices
-    norms = np.sqrt(np.einsum("ij,ij->j", Phi, M @ Phi))
-    return lam, Phi / norms
 
 
 @dataclass
@@ -302,7 +229,11 @@ class ModalCatenaryDynamics(CatenaryDynamics):
                         return z["omega2"], z["phi_rows"], f"cache {path}"
             except (OSError, ValueError, KeyError) as exc:
                 log.warning("ignoring unreadable mode cache %s (%s)", path, exc)
-        omega2, Phi = eigenmodes(self.K, self.M, omega2_max, report=self._progress_notes(path))
+        try:
+            omega2, Phi = eigenmodes(self.K, self.M, omega2_max,
+                                     report=self._progress_notes(path))
+        except EigenError as exc:
+            raise DynamicsError(str(exc)) from None
         omega2, Phi = self._augment(omega2, Phi)
         phi_rows = np.ascontiguousarray(Phi[rows])
         if path is not None:

@@ -12,11 +12,11 @@ import pytest
 import scipy.linalg
 
 from catenary_fmu.core import CatenaryConfigError, CatenaryStepper, create_catenary
-from catenary_fmu.modal import eigenmodes
+from catenary_fmu.eigen import EigenError, eigenmodes, half_bandwidth
 from drive import direct_and_in_process, direct_run, drive_moving_force
 from orchestrator.analysis.evaluation import evaluate
 
-from tolerances import (EIGENVALUE_REL, MODAL_ALL_MODES_ABS_M, MODAL_STATIC_ABS_M,
+from tolerances import (EIGENVALUE_REL, EIGENVECTOR_RESIDUAL, MODAL_ALL_MODES_ABS_M, MODAL_STATIC_ABS_M,
                         assert_within_fast_acceptance)
 
 
@@ -74,16 +74,63 @@ def test_static_start_matches_the_full_model(cache, four_spans):
     np.testing.assert_array_equal(modal.slack, full.slack)
 
 
-def test_sliced_eigensolver_finds_every_mode_below_the_cut_off(cache, two_spans):
+@pytest.fixture(scope="module")
+def pencil(cache, two_spans):
+    """A two-span line's (K, M) with 2 m elements, the modes up to 60 Hz from dense LAPACK."""
     dyn = create_catenary({"line": two_spans, "element_length_m": 2.0})
     K, M = dyn.K, dyn.M
     top = (2 * np.pi * 60.0) ** 2
     ref = scipy.linalg.eigh(K.toarray(), M.toarray(), eigvals_only=True,
                             subset_by_value=(-np.inf, top))
-    lam, Phi = eigenmodes(K, M, top, slice_modes=40, dense_max_dofs=0)  # several slices
+    return K, M, top, ref
+
+
+def _assert_modes(K, M, lam, Phi, ref):
     assert lam.size == ref.size
     np.testing.assert_allclose(lam, ref, rtol=EIGENVALUE_REL)
     np.testing.assert_allclose(Phi.T @ (M @ Phi), np.eye(lam.size), atol=1e-8)
+    KP = K @ Phi  # each a mode: K phi = lambda M phi
+    residual = np.linalg.norm(KP - (M @ Phi) * lam, axis=0) / np.linalg.norm(KP, axis=0)
+    assert residual.max() <= EIGENVECTOR_RESIDUAL
+
+
+@pytest.mark.parametrize("method", ["sliced", "banded"])
+def test_eigensolvers_find_every_mode_below_the_cut_off(pencil, method):
+    K, M, top, ref = pencil
+    lam, Phi = eigenmodes(K, M, top, method=method, slice_modes=40)  # sliced: several slices
+    _assert_modes(K, M, lam, Phi, ref)
+
+
+def test_the_banded_solver_is_chosen_for_the_line_and_the_sliced_one_otherwise(pencil,
+                                                                              monkeypatch):
+    """The line's numbering keeps the pencil banded (the banded solver's case); the same pencil
+    with its DOFs shuffled is not banded, and the solver chosen for it (sliced) finds the same
+    modes, as it does where LAPACK's banded routines cannot be reached."""
+    import catenary_fmu.eigen as eigen
+
+    K, M, top, ref = pencil
+    assert half_bandwidth(K, M) <= eigen.BANDED_MAX_KD
+    chosen = []
+    for name in ("banded_eigenmodes", "sliced_eigenmodes"):
+        real = getattr(eigen, name)
+        monkeypatch.setattr(eigen, name, lambda *a, _r=real, _n=name, **k: (chosen.append(_n),
+                                                                            _r(*a, **k))[1])
+    _assert_modes(K, M, *eigenmodes(K, M, top, dense_max_dofs=0), ref)
+    perm = np.random.default_rng(1).permutation(K.shape[0])
+    Kp, Mp = K[perm][:, perm], M[perm][:, perm]
+    assert half_bandwidth(Kp, Mp) > eigen.BANDED_MAX_KD
+    _assert_modes(Kp, Mp, *eigenmodes(Kp, Mp, top, dense_max_dofs=0, slice_modes=40), ref)
+    monkeypatch.setattr(eigen, "_banded_routines", lambda: None)
+    _assert_modes(K, M, *eigenmodes(K, M, top, dense_max_dofs=0, slice_modes=40), ref)
+    assert chosen == ["banded_eigenmodes", "sliced_eigenmodes", "sliced_eigenmodes"]
+
+
+def test_the_banded_solver_refuses_a_pencil_that_is_not_a_held_structure(pencil):
+    K, M, top, _ = pencil
+    with pytest.raises(EigenError, match="mass matrix is not positive definite"):
+        eigenmodes(K, -M, top, method="banded")
+    with pytest.raises(EigenError, match="zero or negative stiffness"):
+        eigenmodes(K - 1e3 * M, M, top, method="banded")
 
 
 def test_modes_are_cached_and_give_the_same_numbers(cache, four_spans):

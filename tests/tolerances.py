@@ -100,11 +100,15 @@ MODAL_STEP_FORCE_ABS_N = 1e-9
 # discretisation.
 MODAL_STATIC_ABS_M = 1e-6
 
-# Eigenvalues of the catenary pencil (K, M) from two solvers (dense LAPACK, sliced shift-invert
-# Lanczos): each is backward stable relative to the pencil's norm, so the lowest eigenvalues
+# Eigenvalues of the catenary pencil (K, M) from three solvers (dense LAPACK, sliced shift-invert
+# Lanczos, banded reduction with inverse iteration; catenary_fmu/eigen.py): each is backward stable relative to the pencil's norm, so the lowest eigenvalues
 # carry relative errors of ~1e-9 (measured 1.6e-9); 1e-7 still tells any missed or doubled mode
 # apart (neighbouring eigenvalues differ by per cents).
 EIGENVALUE_REL = 1e-7
+# Each mode's relative residual ||K phi - lambda M phi|| / ||K phi||: the banded solver's own
+# acceptance (eigen.RESIDUAL_TOL, measured <= 1e-10 on the EN 50318 and seed lines; ARPACK's
+# ~1e-13).
+EIGENVECTOR_RESIDUAL = 1e-9
 
 # The pantograph's step with the contact set held is one matrix product (the sub-steps composed,
 # model.py `_affine_operator`) instead of ten sub-steps: the same arithmetic in another order,
