@@ -66,7 +66,8 @@ def eigenmodes(K: sp.spmatrix, M: sp.spmatrix, omega2_max: float, method: str = 
     (dense up to `dense_max_dofs`, else banded where the pencil is banded and LAPACK's banded
     routines are reachable, else sliced), "dense", "banded" or "sliced". `report(omega2,
     count)`, if given, is called as the modes come: every mode up to omega2 found, count so
-    far."""
+    far; the banded solver first calls `report(omega2, count, shapes_next=True)` when it has
+    the eigenvalues (count of them up to omega2) and goes on to their shapes."""
     K, M = sp.csc_matrix(K), sp.csc_matrix(M)
     n = K.shape[0]
     if method == "auto":
@@ -201,6 +202,8 @@ def banded_eigenmodes(K: sp.spmatrix, M: sp.spmatrix, omega2_max: float,
         raise EigenError(NOT_HELD)
     lam = lam[lam <= omega2_max]
     m = lam.size
+    if report is not None:
+        report(float(lam[-1]) if m else 0.0, m, shapes_next=True)
     Phi = np.empty((n, m), order="F")  # a mode per contiguous column
     w = np.empty(m)
     if m == 0:

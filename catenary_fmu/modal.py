@@ -229,11 +229,15 @@ class ModalCatenaryDynamics(CatenaryDynamics):
                         return z["omega2"], z["phi_rows"], f"cache {path}"
             except (OSError, ValueError, KeyError) as exc:
                 log.warning("ignoring unreadable mode cache %s (%s)", path, exc)
+        t_start = time.perf_counter()
         try:
             omega2, Phi = eigenmodes(self.K, self.M, omega2_max,
                                      report=self._progress_notes(path))
         except EigenError as exc:
             raise DynamicsError(str(exc)) from None
+        if time.perf_counter() - t_start >= PROGRESS_EVERY_S:  # a long job: say what is next
+            progress.info("catenary: %s modes in %.0f s; now the droppers' %d release shapes",
+                          f"{omega2.size:,}", time.perf_counter() - t_start, self.k_d.size)
         omega2, Phi = self._augment(omega2, Phi)
         phi_rows = np.ascontiguousarray(Phi[rows])
         if path is not None:
@@ -248,7 +252,8 @@ class ModalCatenaryDynamics(CatenaryDynamics):
 
     def _progress_notes(self, path):
         """The eigen-analysis' notes for the user (`progress`): what and why first, then where it
-        is at most every PROGRESS_EVERY_S seconds; the slices' callback."""
+        is at most every PROGRESS_EVERY_S seconds; the eigensolver's callback (`shapes_next`: the
+        banded solver has every eigenvalue and goes on to the shapes, always said)."""
         kept = (f"kept in {path.parent} for the next runs" if path is not None else
                 "not kept: the mode cache is off")
         progress.info("catenary: computing the line's modes up to %g Hz (%s DOFs), once per "
@@ -256,8 +261,13 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         t0 = time.perf_counter()
         last = [t0]
 
-        def report(omega2: float, count: int) -> None:
+        def report(omega2: float, count: int, shapes_next: bool = False) -> None:
             now = time.perf_counter()
+            if shapes_next:  # the end of a first phase that has no progress of its own
+                last[0] = now
+                progress.info("catenary: %s modes below %g Hz (their frequencies in %.0f s); "
+                              "now their shapes", f"{count:,}", self.cutoff_hz, now - t0)
+                return
             if now - last[0] >= PROGRESS_EVERY_S:
                 last[0] = now
                 hz = math.sqrt(max(omega2, 0.0)) / (2 * math.pi)

@@ -97,8 +97,19 @@ def _assert_modes(K, M, lam, Phi, ref):
 @pytest.mark.parametrize("method", ["sliced", "banded"])
 def test_eigensolvers_find_every_mode_below_the_cut_off(pencil, method):
     K, M, top, ref = pencil
-    lam, Phi = eigenmodes(K, M, top, method=method, slice_modes=40)  # sliced: several slices
+    calls = []
+    lam, Phi = eigenmodes(K, M, top, method=method, slice_modes=40,  # sliced: several slices
+                          report=lambda *a, **k: calls.append((a, k)))
     _assert_modes(K, M, lam, Phi, ref)
+    # progress as the modes come: counts up to all of them, the last at the top eigenvalue
+    if method == "banded":  # first the eigenvalues (the phase that has no progress of its own)
+        (top_found, count), kwargs = calls[0]
+        assert (count, kwargs) == (lam.size, {"shapes_next": True})
+        assert top_found == pytest.approx(lam[-1], rel=EIGENVALUE_REL)
+        calls = calls[1:]
+    counts = [a[1] for a, _ in calls]
+    assert counts == sorted(counts) and counts[-1] == lam.size
+    assert calls[-1][0][0] >= lam[-1] * (1 - EIGENVALUE_REL)
 
 
 def test_the_banded_solver_is_chosen_for_the_line_and_the_sliced_one_otherwise(pencil,
