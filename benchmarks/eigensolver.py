@@ -1,0 +1,82 @@
+"""The modal catenary's eigen-analysis (catenary_fmu/eigen.py): the banded solver against the
+sliced shift-invert Lanczos one on the same pencil, in one process (BLAS on one thread).
+
+For each line: its full model's (K, M) (form-found, 1 m elements), the modes up to the cut-off
+from both solvers one after the other (--repeat times, the fastest kept), their wall times and
+ratio, and how far apart the two answers are: the largest relative eigenvalue difference, the
+largest backward error of each (eigen.mode_residuals) and how far each banded mode lies outside
+the span of the sliced ones (1 - ||Phi_s^T M phi_b||).
+
+    OPENBLAS_NUM_THREADS=1 python benchmarks/eigensolver.py [--lines en50318-2002 seed-base]
+        [--cutoff-hz 120] [--repeat 1]
+
+The sliced solver takes ~15 min on benchmarks/lines/en50318-2002-40-spans.toml: name it only
+when that is what you want to measure (--banded-only skips the sliced one).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import time
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")  # one core: before numpy is imported
+
+import numpy as np  # noqa: E402
+
+
+def pencil(line: str):
+    from catenary_fmu.core import create_catenary
+
+    dyn = create_catenary({"line": line, "element_length_m": 1.0, "model": "full"})
+    return dyn.K, dyn.M
+
+
+def timed(K, M, omega2_max, method: str, repeat: int):
+    from catenary_fmu.eigen import eigenmodes
+
+    best = math.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        lam, Phi = eigenmodes(K, M, omega2_max, method=method)
+        best = min(best, time.perf_counter() - t0)
+    return best, lam, Phi
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--lines", nargs="+", default=["en50318-2002", "seed-base"])
+    ap.add_argument("--cutoff-hz", type=float, default=120.0)
+    ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--banded-only", action="store_true")
+    args = ap.parse_args()
+    from catenary_fmu.eigen import half_bandwidth, mode_residuals
+
+    omega2_max = (2 * math.pi * args.cutoff_hz) ** 2
+    print(f"modes up to {args.cutoff_hz:g} Hz, BLAS threads "
+          f"{os.environ.get('OPENBLAS_NUM_THREADS')}, fastest of {args.repeat}")
+    for line in args.lines:
+        K, M = pencil(line)
+        tb, lb, Pb = timed(K, M, omega2_max, "banded", args.repeat)
+        rb = mode_residuals(K, M, lb, Pb).max()
+        head = (f"{line}: {K.shape[0]:,} DOFs (half bandwidth {half_bandwidth(K, M)}), "
+                f"{lb.size:,} modes; banded {tb:.1f} s (backward error {rb:.1e})")
+        if args.banded_only:
+            print(head)
+            continue
+        ts, ls, Ps = timed(K, M, omega2_max, "sliced", args.repeat)
+        rs = mode_residuals(K, M, ls, Ps).max()
+        if ls.size != lb.size:
+            print(f"{head}; sliced {ts:.1f} s found {ls.size:,} modes: THE SOLVERS DISAGREE")
+            continue
+        eig = float(np.max(np.abs(lb - ls) / ls))
+        outside = float(np.max(1.0 - np.linalg.norm(Ps.T @ (M @ Pb), axis=0)))
+        print(f"{head}; sliced {ts:.1f} s (backward error {rs:.1e}): sliced / banded "
+              f"{ts / tb:.2f}x; eigenvalues within {eig:.1e}, banded modes outside the sliced "
+              f"ones' span {outside:.1e}")
+
+
+if __name__ == "__main__":
+    main()
