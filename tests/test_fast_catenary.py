@@ -136,6 +136,17 @@ def test_the_banded_solver_is_chosen_for_the_line_and_the_sliced_one_otherwise(p
     assert chosen == ["banded_eigenmodes", "sliced_eigenmodes", "sliced_eigenmodes"]
 
 
+def test_the_banded_solver_separates_exactly_repeated_modes(pencil):
+    """Two identical lines side by side, uncoupled: every eigenvalue twice (no gap at all
+    inside each pair), which inverse iteration alone cannot tell apart; the cluster's
+    orthogonalisation and Rayleigh-Ritz give two M-orthonormal modes for each."""
+    import scipy.sparse as sp
+
+    K, M, top, ref = pencil
+    K2, M2 = sp.block_diag([K, K]).tocsr(), sp.block_diag([M, M]).tocsr()
+    _assert_modes(K2, M2, *eigenmodes(K2, M2, top, method="banded"), np.repeat(ref, 2))
+
+
 def test_the_banded_solver_refuses_a_pencil_that_is_not_a_held_structure(pencil):
     K, M, top, _ = pencil
     with pytest.raises(EigenError, match="mass matrix is not positive definite"):
