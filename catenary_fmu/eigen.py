@@ -24,8 +24,9 @@ Three solvers, chosen by `eigenmodes` (`method="auto"`):
   they cannot be reached the sliced solver runs;
 - sliced: shift-invert Lanczos (ARPACK through scipy's eigsh) over successive slices of the
   spectrum, SLICE_MODES eigenpairs each, each accepting only the eigenvalues it provably has
-  all of: 2.3-6.5 times the banded solver's time on the catenary (EN 50318: 17.6-19.5 s against
-  7.1-7.6 s; the 40-span line ~15 min against 139 s), kept for pencils that are not banded.
+  all of: 2-6.5 times the banded solver's time on the catenary (benchmarks/eigensolver.py:
+  EN 50318 18.8 s against 6.4 s, seed-base 17.8 s against 8.4 s; the 40-span line ~15 min
+  against 118-139 s), kept for pencils that are not banded.
 
 All three find the same eigenvalues as dense LAPACK (tests/test_fast_catenary.py).
 """
