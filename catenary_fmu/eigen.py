@@ -220,11 +220,17 @@ def banded_eigenmodes(K: sp.spmatrix, M: sp.spmatrix, omega2_max: float,
     def iterate(c0: int, c1: int, x0: np.ndarray) -> None:
         """The modes c0..c1-1 (one cluster) from start vectors x0 (n, c1 - c0) into Phi, w."""
         for i in range(c0, c1):
-            np.copyto(ab, KB)  # K - lambda M (dgbtrf's first kd rows: its workspace)
-            blas.daxpy(mb_flat, ab_flat, a=-lam[i])
-            lu, piv, info = lapack.dgbtrf(ab, kd, kd, overwrite_ab=1)
-            if info < 0:
-                raise EigenError(f"LAPACK dgbtrf failed (info {info})")
+            shift = float(lam[i])
+            for attempt in range(1, 4):
+                np.copyto(ab, KB)  # K - lambda M (dgbtrf's first kd rows: its workspace)
+                blas.daxpy(mb_flat, ab_flat, a=-shift)
+                lu, piv, info = lapack.dgbtrf(ab, kd, kd, overwrite_ab=1)
+                if info == 0:
+                    break
+                if info < 0:
+                    raise EigenError(f"LAPACK dgbtrf failed (info {info})")
+                # exactly singular: the shift is the eigenvalue to the last bit; step off it
+                shift = float(lam[i]) * (1.0 + 1e-13 * attempt) + 1e-300
             x = x0[:, i - c0]
             prev = Phi[:, c0:i]
             for _ in range(INVERSE_ITERATIONS):
@@ -249,18 +255,21 @@ def banded_eigenmodes(K: sp.spmatrix, M: sp.spmatrix, omega2_max: float,
         if report is not None:
             report(float(lam[c1 - 1]), c1)
     for _ in range(MAX_EXTRA_ROUNDS):  # the modes that miss RESIDUAL_TOL iterate again
-        res = mode_residuals(K, M, w, Phi)
-        if res.max() <= RESIDUAL_TOL:
+        bad = ~(mode_residuals(K, M, w, Phi) <= RESIDUAL_TOL)  # NaN: missed too
+        if not bad.any():
             break
         for c0, c1 in clusters:
-            if res[c0:c1].max() > RESIDUAL_TOL:
-                iterate(c0, c1, Phi[:, c0:c1].copy())
+            if bad[c0:c1].any():
+                start = Phi[:, c0:c1].copy()
+                if not np.isfinite(start).all():
+                    start = rng.standard_normal(start.shape)
+                iterate(c0, c1, start)
     else:
         res = mode_residuals(K, M, w, Phi)
-        if res.max() > RESIDUAL_TOL:
-            j = int(np.argmax(res))
+        if not (res <= RESIDUAL_TOL).all():
+            j = int(np.argmax(np.where(res <= RESIDUAL_TOL, 0.0, np.nan_to_num(res, nan=np.inf))))
             raise EigenError(f"the banded eigensolver could not resolve the mode at "
-                             f"{math.sqrt(max(w[j], 0.0)) / (2 * math.pi):.3f} Hz (backward "
+                             f"{math.sqrt(max(lam[j], 0.0)) / (2 * math.pi):.3f} Hz (backward "
                              f"error {res[j]:.1e}, expected <= {RESIDUAL_TOL:g})")
     order = np.argsort(w, kind="stable")
     if np.array_equal(order, np.arange(m)):

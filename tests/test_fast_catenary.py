@@ -16,8 +16,8 @@ from catenary_fmu.eigen import EigenError, eigenmodes, half_bandwidth
 from drive import direct_and_in_process, direct_run, drive_moving_force
 from orchestrator.analysis.evaluation import evaluate
 
-from tolerances import (EIGENVALUE_REL, EIGENVECTOR_RESIDUAL, MODAL_ALL_MODES_ABS_M, MODAL_STATIC_ABS_M,
-                        assert_within_fast_acceptance)
+from tolerances import (EIGENVALUE_REL, EIGENVECTOR_RESIDUAL, MODAL_ALL_MODES_ABS_M,
+                        MODAL_STATIC_ABS_M, assert_within_fast_acceptance)
 
 
 
@@ -145,6 +145,24 @@ def test_the_banded_solver_separates_exactly_repeated_modes(pencil):
     K, M, top, ref = pencil
     K2, M2 = sp.block_diag([K, K]).tocsr(), sp.block_diag([M, M]).tocsr()
     _assert_modes(K2, M2, *eigenmodes(K2, M2, top, method="banded"), np.repeat(ref, 2))
+
+
+def test_the_banded_solver_iterates_again_and_then_names_a_mode_it_cannot_have(pencil,
+                                                                             monkeypatch):
+    """A mode whose backward error misses the tolerance is iterated again (here every mode, as
+    the tolerance is set beyond reach), and the solver then stops with the mode named instead
+    of returning it."""
+    import catenary_fmu.eigen as eigen
+
+    K, M, top, _ = pencil
+    rounds = []
+    real = eigen.mode_residuals
+    monkeypatch.setattr(eigen, "mode_residuals",
+                        lambda *a, **k: (rounds.append(1), real(*a, **k))[1])
+    monkeypatch.setattr(eigen, "RESIDUAL_TOL", 0.0)
+    with pytest.raises(EigenError, match=r"could not resolve the mode at [0-9.]+ Hz"):
+        eigenmodes(K, M, top, method="banded")
+    assert len(rounds) == eigen.MAX_EXTRA_ROUNDS + 1
 
 
 def test_the_banded_solver_refuses_a_pencil_that_is_not_a_held_structure(pencil):
