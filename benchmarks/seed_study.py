@@ -8,9 +8,12 @@ eigen-analysis of each distinct line, one per tension class and pre-sag; cached 
 $OCL_COSIM_CACHE, so a second modal pass shows the cached cost: --modal-twice).
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/seed_study.py [--grid quick|seed] [--workers 2]
-        [--modal-twice] [--no-full]
+        [--modal-twice] [--no-full] [--cold]
     (OCL_COSIM_NUMBA=0: the workers' modal step without its compiled kernels)
 
+--cold: an empty cache of this command's own (a new temporary OCL_COSIM_CACHE, which the
+workers inherit): the first time on a machine, the eigen-analyses and the kernels' compilation
+included; with --modal-twice the second modal pass then shows the same grid cached.
 --grid quick: base class, 200 and 330 km/h, pre-sag 0 / 0.2 / 0.5 (6 runs, a few minutes);
 --grid seed: the shipped study file's 72 runs (about 14 min with the full model on 2 cores).
 """
@@ -51,9 +54,13 @@ def main():
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--modal-twice", action="store_true",
                     help="run the modal pass again with the modes cached")
+    ap.add_argument("--cold", action="store_true",
+                    help="start from an empty temporary mode cache (the first time on a machine)")
     ap.add_argument("--no-full", action="store_true",
                     help="only the modal pass(es): no full pass, no ratio")
     args = ap.parse_args()
+    if args.cold:
+        os.environ["OCL_COSIM_CACHE"] = tempfile.mkdtemp(prefix="ocl-seed-bench-cache-")
     sweep = grid(args.grid)
     n = len(sweep.points())
     print(f"seed study grid {args.grid!r}: {n} runs, {args.workers} workers, BLAS threads "
