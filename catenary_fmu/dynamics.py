@@ -41,6 +41,7 @@ import scipy.sparse as sp
 from scipy.linalg import lapack
 
 from .catenary import CW
+from .eigen import upper_band
 from .statics import CatenaryStatics
 from .structure import Structure
 
@@ -172,13 +173,7 @@ class BandedCholesky:
     nodes' DOFs, so a solve costs O(n * bandwidth)."""
 
     def __init__(self, A: sp.spmatrix):
-        A = sp.coo_matrix(A)
-        n = A.shape[0]
-        upper = A.row <= A.col
-        kd = int(np.max(A.col[upper] - A.row[upper], initial=0))
-        ab = np.zeros((kd + 1, n))
-        np.add.at(ab, (kd + A.row[upper] - A.col[upper], A.col[upper]), A.data[upper])
-        c, info = lapack.dpbtrf(ab, lower=0)
+        c, info = lapack.dpbtrf(upper_band(A), lower=0)
         if info != 0:
             raise DynamicsError(f"the effective stiffness matrix is not positive definite "
                                 f"(LAPACK dpbtrf info {info}): some part of the catenary is not "

@@ -136,10 +136,13 @@ def _banded_routines() -> dict | None:
     return _ROUTINES or None
 
 
-def _upper_band(A: sp.spmatrix, kd: int) -> np.ndarray:
-    """A's upper triangle in LAPACK's symmetric band storage, (kd + 1, n), Fortran order."""
+def upper_band(A: sp.spmatrix, kd: int | None = None) -> np.ndarray:
+    """A's upper triangle in LAPACK's symmetric band storage, (kd + 1, n), Fortran order (kd:
+    the upper triangle's half bandwidth when None); dpbtrf's and dsbgst's input."""
     A = sp.coo_matrix(A)
     up = A.row <= A.col
+    if kd is None:
+        kd = int(np.max(A.col[up] - A.row[up], initial=0))
     ab = np.zeros((kd + 1, A.shape[0]), order="F")
     np.add.at(ab, (kd + A.row[up] - A.col[up], A.col[up]), A.data[up])
     return ab
@@ -161,7 +164,7 @@ def banded_eigenvalues(K: sp.spmatrix, M: sp.spmatrix, kd: int | None = None) ->
         raise EigenError("LAPACK's banded eigenvalue routines cannot be reached through scipy")
     n = K.shape[0]
     kd = half_bandwidth(K, M) if kd is None else kd
-    ab, bb = _upper_band(K, kd), _upper_band(M, kd)
+    ab, bb = upper_band(K, kd), upper_band(M, kd)
     info = ctypes.c_int(0)
     ref = ctypes.byref
 
@@ -199,7 +202,7 @@ def banded_eigenmodes(K: sp.spmatrix, M: sp.spmatrix, omega2_max: float,
     n = K.shape[0]
     kd = half_bandwidth(K, M)
     lam = banded_eigenvalues(K, M, kd)
-    if lam.size and lam[0] <= 0:
+    if lam.size and lam[0] <= 0:  # eigenmodes' check, before the shapes' work
         raise EigenError(NOT_HELD)
     lam = lam[lam <= omega2_max]
     m = lam.size
@@ -351,8 +354,6 @@ def sliced_eigenmodes(K: sp.spmatrix, M: sp.spmatrix, omega2_max: float,
     Phi = np.concatenate(vecs, axis=1)
     order = np.argsort(lam)
     lam, Phi = lam[order], Phi[:, order]
-    if lam.size and lam[0] <= 0:
-        raise EigenError(NOT_HELD)
     # eigsh returns M-orthonormal vectors per slice; normalise again for the other slices
     norms = np.sqrt(np.einsum("ij,ij->j", Phi, M @ Phi))
     return lam, Phi / norms
