@@ -201,8 +201,7 @@ class CatenaryStepper:
     # -- stepping ------------------------------------------------------------------------------
     def do_step(self, dt: float, x, speed, f, f_rate) -> None:
         n = self.n
-        x, speed = np.asarray(x, float).reshape(n), np.asarray(speed, float).reshape(n)
-        f, f_rate = np.asarray(f, float).reshape(n), np.asarray(f_rate, float).reshape(n)
+        x, speed, f, f_rate = (_slots(x, n), _slots(speed, n), _slots(f, n), _slots(f_rate, n))
         x1 = self._clamp(x + speed * dt)
         f1 = f + f_rate * dt
         new = None if self._active.all() else ~self._active & ((f != 0.0) | (f1 != 0.0))
@@ -232,8 +231,9 @@ class CatenaryStepper:
         p = self._pred_key
         if p is None or abs(dt - p[0]) > 1e-12 * dt:
             return False
-        # one array operation for the three (a NaN never matches)
-        return bool(np.max(np.abs(np.concatenate((x0, x1, f0)) - p[1])) <= 1e-9)
+        # in floats: a few slots (a NaN never matches: every comparison with it is false)
+        return all(abs(a - b) <= 1e-9 for a, b in zip(x0.tolist() + x1.tolist() + f0.tolist(),
+                                                       p[1]))
 
     def _clamp(self, x):
         # a slot off the line carries no force and sees the end (np.clip's values; a tenth of
@@ -260,7 +260,7 @@ class CatenaryStepper:
             self._pred = d.predict(h, x1, self._f, self._x, loaded=self._active)
             if k == tries - 1 or d.refine(self._pred, f_likely):
                 break
-        self._pred_key = (h, np.concatenate((self._x, x1, self._f)))  # `_matches`
+        self._pred_key = (h, self._x.tolist() + x1.tolist() + self._f.tolist())  # `_matches`
 
     @property
     def w_free(self) -> np.ndarray:
@@ -292,6 +292,13 @@ class CatenaryStepper:
 
     def support_uplift(self):
         return self.dyn.support_uplift()
+
+
+def _slots(a, n: int) -> np.ndarray:
+    """a as a float array of the n slots (itself when it is one: a slave's own input arrays)."""
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.shape == (n,):
+        return a
+    return np.asarray(a, float).reshape(n)
 
 
 def check_catenary(config: Mapping[str, Any]) -> tuple[list[str], dict]:

@@ -547,12 +547,14 @@ class ModalCatenaryDynamics(CatenaryDynamics):
 
     def support_uplift(self) -> np.ndarray:
         st = self._require()
+        if self._uplift_at is not None and self._uplift_at[0] is st:  # made by the commit
+            return self._uplift_at[1].copy()
         if not (st.load_x.size and any(st.load_f.tolist())):
             return self._sup_Phi @ st.u
+        rs = self._uplift_residual(st.load_x)
         if self.use_kernels:
-            return modal_kernels.uplift(self._sup_Phi, st.u, self._uplift_residual(st.load_x),
-                                        st.load_f)
-        return self._sup_Phi @ st.u + self._uplift_residual(st.load_x) @ st.load_f
+            return modal_kernels.uplift(self._sup_Phi, st.u, rs, st.load_f)
+        return self._sup_Phi @ st.u + _times(rs, st.load_f)
 
     def _uplift_residual(self, x) -> np.ndarray:
         """(S, P): the steady arms' residual uplift per unit load at x (the last positions'
@@ -609,6 +611,9 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         self._no_idx = np.zeros(0, np.int64)
         self._scratch = np.empty(self.n_dofs)  # _free_step's
         self._no_cm = np.zeros((0, 1))
+        self._no_zs = np.zeros((self.n_dofs, 0))  # the compiled commit's Zs without slack
+        self._no_corr = np.zeros(0)
+        self._uplift_at = None  # (state, the steady arms' uplift there) made by a compiled commit
         self._el_row0 = None  # _step_tables
 
     def predict(self, dt: float, x1, f0, x0=None, loaded=None) -> Prediction:
@@ -660,7 +665,17 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         pzs = pos.pz[:, sl.idx]  # (P, s): phi S^-1 b_s at the loads
         PC = pzs @ Cm
         BC = sl.bBtZs @ Cm
-        phiZa = pos.phiZa0 + (PC[:, 1:] if P == 1 else PC[:, 1:] * pos.near)
+        if P == 1:  # the (1, 1) arrays from floats: the same operations, a few us less
+            pc0, pc1 = PC[0].tolist()
+            z = pos.phiZa0[0, 0] + pc1
+            w, v, g, h = np.array([pos.static[0] + wv[0, 0] + tab.bdt2 * pc0,
+                                   wv[0, 1] + tab.gdt * pc0, tab.bdt2 * z + pos.Rl[0, 0],
+                                   tab.gdt * z]).reshape(4, 1)
+            return Prediction(dt=dt, x1=x1, w_free=w, v_free=v, G=g.reshape(1, 1),
+                              H=h.reshape(1, 1),
+                              _parts=(st, Xf, pos, (sl, Cm), tab, x1, bt_free + BC[:, 0],
+                                      pos.btZa0 + BC[:, 1:], elong, BC[:, 0]))
+        phiZa = pos.phiZa0 + PC[:, 1:] * pos.near
         return Prediction(dt=dt, x1=x1, w_free=pos.static + wv[:, 0] + tab.bdt2 * PC[:, 0],
                           v_free=wv[:, 1] + tab.gdt * PC[:, 0], G=tab.bdt2 * phiZa + pos.Rl,
                           H=tab.gdt * phiZa,
@@ -682,18 +697,26 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         X4 = self._stacked4(st)
         X1 = np.empty_like(X4)
         f1e = f1 if pos.all_loaded else f1 * pos.loaded  # the loads that carry an end force
+        up = None
         if self.use_kernels:
-            sl, Cm = fix if fix is not None else (None, self._no_cm)
-            modal_kernels.commit_step(X4, Xf, pos.phi, tab.op.s_inv_1af, f1e, tab.op.Z,
-                                      self._no_idx if sl is None else sl.idx, Cm, tab.A4, X1)
+            if fix is None:
+                Zs, Cm = self._no_zs, self._no_cm
+            else:
+                sl, Cm = fix
+                if sl.Zs is None:
+                    sl.Zs = np.ascontiguousarray(tab.op.Z[:, sl.idx])
+                Zs = sl.Zs
+            up = np.empty(self._sup_Phi.shape[0])
+            modal_kernels.commit_step(X4, Xf, pos.phi, tab.op.s_inv_1af, f1e, Zs, Cm, tab.A4,
+                                      X1, self._sup_Phi, pos.rs, f1, up)
             t1 = None
         else:
             a1 = X4[3]  # the state's scratch row: [u; v; a; a1] -> A4 -> the end state
-            t1 = f1e @ pos.phis  # (1 - a_f) S^-1 phi^T f1
+            t1 = _times_rows(f1e, pos.phis)  # (1 - a_f) S^-1 phi^T f1
             np.add(Xf[2], t1, out=a1)
             if fix is not None:
                 sl, Cm = fix
-                a1 += sl.Zs @ (Cm[:, 0] + Cm[:, 1:] @ f1)
+                a1 += _times(sl.Zs, Cm[:, 0] + Cm[:, 1:] @ f1)
             np.matmul(tab.A4, X4, out=X1[:3])
         u1, v1, a1 = X1[0], X1[1], X1[2]
         self._state = CatenaryState(time=st.time + pred.dt, u=u1, v=v1, a=a1, slack=slack,
@@ -702,6 +725,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         self._t1 = None if t1 is None else (pos, f1.tobytes(), t1)  # next step's start loads
         self._rs_last = (pos.key, pos.rs)
         self._last = (x1, f1)
+        self._uplift_at = None if up is None else (self._state, up)
         return True
 
     def refine(self, pred: Prediction, f1) -> bool:
@@ -721,12 +745,18 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         droppers whose force lies within that pass's rounding bound of zero, from their float64
         rows (BT32_SAFETY): the decisions of the float64 product."""
         bt_free, btZa, elong, corr = pred._parts[6:10]
-        e = btZa @ f1
+        if self.use_kernels:
+            if elong.exact is None:
+                elong.exact = np.zeros(bt_free.size, bool)
+            return modal_kernels.slack_test(bt_free, btZa, f1, self.k_d, self.N0, elong.bound,
+                                            self.BmT, elong.uf, elong.bt, elong.exact,
+                                            self._no_corr if corr is None else corr)
+        e = _times(btZa, f1)
         e += bt_free
         e *= self.k_d
         e += self.N0
         near = np.abs(e) <= elong.bound
-        if near.any():
+        if np.count_nonzero(near):
             idx = np.flatnonzero(near)
             elong.make_exact(self.BmT, idx)
             if bt_free is not elong.bt:  # this prediction's own: the exact rows plus its part
@@ -792,7 +822,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
                         t1[1] == f0.tobytes()):
                     a0 += t1[2]
                 elif tab.same_af:
-                    a0 += f0 @ pos0.phis
+                    a0 += _times_rows(f0, pos0.phis)
                 else:
                     a0 += f0 @ (pos0.phi * tab.op.s_inv_af)
             Xf = tab.A4 @ X4
@@ -804,6 +834,10 @@ class ModalCatenaryDynamics(CatenaryDynamics):
     def _free_elongations(self, uf: np.ndarray) -> "_FreeElongations":
         """The droppers' b^T u_free from the float32 copy of B^T, with its rounding bound in N
         per dropper (BT32_SAFETY)."""
+        if self.use_kernels:
+            bt, bound = modal_kernels.elongations(self.BmT32, uf, self._bt32_starts,
+                                                  self._bt32_bound)
+            return _FreeElongations(bt, uf, bound)
         norms = np.sqrt(np.add.reduceat(uf * uf, self._bt32_starts))  # ||u_k|| per block
         return _FreeElongations((self.BmT32 @ uf.astype(np.float32)).astype(np.float64), uf,
                                 self._bt32_bound @ norms)
@@ -879,7 +913,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
             c0, c1, c2, c3 = c
             R = (c0 * r0 + c1 * r1 + c2 * r2 + c3 * r3) if all_loaded else 0.0
             t = (c0 * t0 + c1 * t1 + c2 * t2 + c3 * t3) if all_loaded else 0.0
-            Rl, phiZa0, G0, H0 = np.array([[[R]], [[t]], [[tab.bdt2 * t + R]], [[tab.gdt * t]]])
+            Rl, phiZa0, G0, H0 = np.array([R, t, tab.bdt2 * t + R, tab.gdt * t]).reshape(4, 1, 1)
             near = _NEAR_1
             static = np.array([q])
         else:
@@ -962,6 +996,18 @@ _NEAR_1 = np.ones((1, 1), bool)  # one load: near itself
 _NEAR_1.setflags(write=False)
 
 
+def _times(A: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """A @ f for (n, k) A and (k,) f (k loads or slack droppers): with k = 1, A[:, 0] * f[0], the
+    same numbers (a sum of one product) without matmul's cost on an inner dimension of one (up
+    to 5 us a call on a column of 2,100)."""
+    return A[:, 0] * f[0] if f.size == 1 else A @ f
+
+
+def _times_rows(f: np.ndarray, A: np.ndarray) -> np.ndarray:
+    """f @ A for (k,) f and (k, m) A: with k = 1, f[0] * A[0], the same numbers."""
+    return A[0] * f[0] if f.size == 1 else f @ A
+
+
 def _vec(a) -> np.ndarray:
     """a as a 1-D float array (itself when it is one)."""
     if type(a) is np.ndarray and a.ndim == 1 and a.dtype == np.float64:
@@ -1019,9 +1065,11 @@ class _FreeElongations:
 
     def __init__(self, bt: np.ndarray, uf: np.ndarray, bound: np.ndarray):
         self.bt, self.uf, self.bound = bt, uf, bound
-        self.exact = np.zeros(bt.size, bool)
+        self.exact = None  # which rows are float64 already: made when a row first is
 
     def make_exact(self, BmT: np.ndarray, idx: np.ndarray) -> None:
+        if self.exact is None:
+            self.exact = np.zeros(self.bt.size, bool)
         todo = idx[~self.exact[idx]]
         if todo.size:
             self.bt[todo] = BmT[todo] @ self.uf

@@ -3,6 +3,8 @@ there and docs/fast_catenary.md ("Cost")."""
 
 from __future__ import annotations
 
+import math
+
 import numba
 import numpy as np
 
@@ -14,29 +16,37 @@ def free_step(X4, PX, A4, f0, phi0, saf, n_start, phi, Xf, wv):
     X4[:3] = [u; v; a]: a0 = PX . [u; v; a] + a_f S^-1 phi0^T f0 (the first n_start loads'
     start forces); puts phi @ [u_free, v_free] in wv (P, 2). (The droppers' B^T u_free is
     modal.py's, from the float32 copy of B^T.)"""
+    # loops without inner loops over loads (which keep the compiler from vectorising them)
     m = X4.shape[1]
     P = phi.shape[0]
     a01, a02, a03 = A4[0, 1], A4[0, 2], A4[0, 3]
     a12, a13 = A4[1, 2], A4[1, 3]
-    for p in range(P):
-        wv[p, 0] = 0.0
-        wv[p, 1] = 0.0
     for i in range(m):
-        u, v, a = X4[0, i], X4[1, i], X4[2, i]
-        a0 = PX[0, i] * u + PX[1, i] * v + PX[2, i] * a
-        if n_start:
-            g = 0.0
-            for p in range(n_start):
-                g += f0[p] * phi0[p, i]
-            a0 += saf[i] * g
-        uf = u + a01 * v + a02 * a + a03 * a0
-        vf = v + a12 * a + a13 * a0
-        Xf[0, i] = uf
-        Xf[1, i] = vf
-        Xf[2, i] = a0
-        for p in range(P):
-            wv[p, 0] += phi[p, i] * uf
-            wv[p, 1] += phi[p, i] * vf
+        Xf[2, i] = PX[0, i] * X4[0, i] + PX[1, i] * X4[1, i] + PX[2, i] * X4[2, i]
+    if n_start == 1:
+        f = f0[0]
+        for i in range(m):
+            Xf[2, i] += saf[i] * (f * phi0[0, i])
+    elif n_start:
+        g = np.zeros(m)
+        for p in range(n_start):
+            f = f0[p]
+            for i in range(m):
+                g[i] += f * phi0[p, i]
+        for i in range(m):
+            Xf[2, i] += saf[i] * g[i]
+    for i in range(m):
+        u, v, a, a0 = X4[0, i], X4[1, i], X4[2, i], Xf[2, i]
+        Xf[0, i] = u + a01 * v + a02 * a + a03 * a0
+        Xf[1, i] = v + a12 * a + a13 * a0
+    for p in range(P):
+        w = 0.0
+        c = 0.0
+        for i in range(m):
+            w += phi[p, i] * Xf[0, i]
+            c += phi[p, i] * Xf[1, i]
+        wv[p, 0] = w
+        wv[p, 1] = c
 
 @_jit
 def slack_step(h0, K1, W, BmT, idx, cu, X4, Xf, W1, pz, pzl, bBtZs, bt_taut, btZa0,
@@ -105,12 +115,71 @@ def slack_step(h0, K1, W, BmT, idx, cu, X4, Xf, W1, pz, pzl, bBtZs, bt_taut, btZ
     return w_free, v_free, G, H, bt_corr, btZa, Cm
 
 @_jit
-def commit_step(X4, Xf, phi, s1, f1, Z, idx, Cm, A4, X1):
+def elongations(B32, uf, starts, bnd):
+    """(bt, bound): the droppers' b^T u_free from the float32 copy of B^T (float32 products
+    and sums, in any order: the rounding bound holds for every order) and the bound of that
+    rounding per dropper, bnd @ (||u_k|| per block of modes starting at `starts`)."""
+    D, m = B32.shape
+    u32 = np.empty(m, np.float32)
+    for i in range(m):
+        u32[i] = uf[i]
+    bt = np.dot(B32, u32).astype(np.float64)  # BLAS sgemv, as the numpy step's product
+    nb = starts.size
+    norms = np.empty(nb)
+    for k in range(nb):
+        stop = starts[k + 1] if k + 1 < nb else m
+        c = 0.0
+        for i in range(starts[k], stop):
+            c += uf[i] * uf[i]
+        norms[k] = math.sqrt(c)
+    bound = np.empty(D)
+    for d in range(D):
+        c = 0.0
+        for k in range(nb):
+            c += bnd[d, k] * norms[k]
+        bound[d] = c
+    return bt, bound
+
+@_jit
+def slack_test(bt_free, btZa, f1, k_d, N0, bound, BmT, uf, bt_el, exact, corr):
+    """Which droppers a step with end forces f1 leaves slack: N0 + k (bt_free + btZa f1) < 0;
+    a dropper within `bound` of zero is decided with its float64 row b_d^T u_free (made once
+    into bt_el, marked in `exact`; bt_free[d] = bt_el[d] + corr[d] where the prediction has a
+    slack correction corr, of size 0 where bt_free is bt_el itself)."""
+    D = bt_free.size
+    P = f1.size
+    m = uf.size
+    slack = np.empty(D, np.bool_)
+    for d in range(D):
+        e = 0.0
+        for q in range(P):
+            e += btZa[d, q] * f1[q]
+        e = (e + bt_free[d]) * k_d[d] + N0[d]
+        if abs(e) <= bound[d]:
+            if not exact[d]:
+                c = 0.0
+                for i in range(m):
+                    c += BmT[d, i] * uf[i]
+                bt_el[d] = c
+                exact[d] = True
+            if corr.size:
+                bt_free[d] = bt_el[d] + corr[d]
+            e = 0.0
+            for q in range(P):
+                e += btZa[d, q] * f1[q]
+            e = (e + bt_free[d]) * k_d[d] + N0[d]
+        slack[d] = e < 0.0
+    return slack
+
+@_jit
+def commit_step(X4, Xf, phi, s1, f1, Zs, Cm, A4, X1, sup_Phi, rs, fl, up):
     """The end state X1[:3] = A4 @ [u; v; a; a1] with a1 = a0 + (1 - a_f) S^-1 phi^T f1
-    + Z[:, idx] (zc0 + corr1 f1) (the slack droppers idx, Cm = [zc0, corr1])."""
+    + Zs (zc0 + corr1 f1) (f1: the end loads' forces, Zs = S^-1 b_s of the slack droppers,
+    (m, s) contiguous, Cm = [zc0, corr1]), and the steady arms' uplift there,
+    up = sup_Phi @ u1 + rs @ fl (fl: the loads' forces, as the state keeps them)."""
     m = X4.shape[1]
     P = f1.size
-    s = idx.size
+    s = Zs.shape[1]
     zz = np.empty(s)
     for j in range(s):
         c = Cm[j, 0]
@@ -119,17 +188,34 @@ def commit_step(X4, Xf, phi, s1, f1, Z, idx, Cm, A4, X1):
         zz[j] = c
     a01, a02, a03 = A4[0, 1], A4[0, 2], A4[0, 3]
     a12, a13 = A4[1, 2], A4[1, 3]
-    for i in range(m):
-        g = 0.0
+    # loops without inner loops over loads or droppers (see free_step)
+    if P == 1:
+        f = f1[0]
+        for i in range(m):
+            X1[2, i] = Xf[2, i] + s1[i] * (f * phi[0, i])
+    else:
+        g = np.zeros(m)
         for p in range(P):
-            g += f1[p] * phi[p, i]
-        a1 = Xf[2, i] + s1[i] * g
-        for j in range(s):
-            a1 += Z[i, idx[j]] * zz[j]
-        u, v, a = X4[0, i], X4[1, i], X4[2, i]
+            f = f1[p]
+            for i in range(m):
+                g[i] += f * phi[p, i]
+        for i in range(m):
+            X1[2, i] = Xf[2, i] + s1[i] * g[i]
+    for j in range(s):
+        z = zz[j]
+        for i in range(m):
+            X1[2, i] += Zs[i, j] * z
+    for i in range(m):
+        u, v, a, a1 = X4[0, i], X4[1, i], X4[2, i], X1[2, i]
         X1[0, i] = u + a01 * v + a02 * a + a03 * a1
         X1[1, i] = v + a12 * a + a13 * a1
-        X1[2, i] = a1
+    for j in range(sup_Phi.shape[0]):
+        c = 0.0
+        for i in range(m):
+            c += sup_Phi[j, i] * X1[0, i]
+        for p in range(fl.size):
+            c += rs[j, p] * fl[p]
+        up[j] = c
 
 @_jit
 def uplift(sup_Phi, u, rs, f):

@@ -273,5 +273,5 @@ def test_the_float32_slack_test_decides_as_the_float64_product(statics, monkeypa
     fast = ModalCatenaryDynamics.from_statics(statics)
     fast.use_kernels = kernels
     _run_states(fast)
-    made = sum(int(el.exact.sum()) for el in made)
+    made = sum(int(el.exact.sum()) for el in made if el.exact is not None)
     assert made > 0  # rows were tested in float64 because the float32 value was too near zero
