@@ -185,6 +185,7 @@ class CatenaryStepper:
         self.dyn = dynamics
         self.n = n_slots
         self.prediction_step = dynamics.options.time_step_s
+        self._line_ends = (float(dynamics.setup.node_x[0]), float(dynamics.setup.node_x[-1]))
         self._pred = None
         self._pred_key = None
 
@@ -194,6 +195,7 @@ class CatenaryStepper:
         x = self._clamp(x)
         self.dyn.initialize(x, f)
         self._active = f != 0.0  # slots that have carried a force (the others cost no solve)
+        self._all_active = bool(self._active.all())
         self._x, self._speed, self._f = x, speed, f
         self._rate = np.zeros(self.n)
         self._outputs()
@@ -202,12 +204,13 @@ class CatenaryStepper:
     def do_step(self, dt: float, x, speed, f, f_rate) -> None:
         n = self.n
         x, speed, f, f_rate = (_slots(x, n), _slots(speed, n), _slots(f, n), _slots(f_rate, n))
-        x1 = self._clamp(x + speed * dt)
+        x1 = self._clamp(x + speed * dt, fresh=True)
         f1 = f + f_rate * dt
-        new = None if self._active.all() else ~self._active & ((f != 0.0) | (f1 != 0.0))
+        new = None if self._all_active else ~self._active & ((f != 0.0) | (f1 != 0.0))
         heights = None
         if new is not None and new.any():  # a slot starts carrying force: not predicted
             self._active |= new
+            self._all_active = bool(self._active.all())
             self.dyn.step(dt, x, x1, f, f1)
         elif self._pred is not None and self._matches(dt, x, x1, f):
             pred = self._pred
@@ -235,11 +238,15 @@ class CatenaryStepper:
         return all(abs(a - b) <= 1e-9 for a, b in zip(x0.tolist() + x1.tolist() + f0.tolist(),
                                                        p[1]))
 
-    def _clamp(self, x):
-        # a slot off the line carries no force and sees the end (np.clip's values; a tenth of
-        # its cost on arrays of a few slots)
-        setup = self.dyn.setup
-        return np.minimum(np.maximum(x, setup.node_x[0]), setup.node_x[-1])
+    def _clamp(self, x, fresh: bool = False):
+        """x within the line: a slot off the line carries no force and sees the end (np.clip's
+        values; a tenth of its cost on arrays of a few slots). `fresh`: x is a new array of the
+        caller's, returned itself when every slot is on the line (tested in floats: a NaN is
+        not, and goes through np.minimum / np.maximum as before)."""
+        lo, hi = self._line_ends
+        if fresh and all(lo <= v <= hi for v in x.tolist()):
+            return x
+        return np.minimum(np.maximum(x, lo), hi)
 
     def _outputs(self, heights=None) -> None:
         d = self.dyn
@@ -251,7 +258,7 @@ class CatenaryStepper:
     def _predict(self) -> None:
         d = self.dyn
         h = self.prediction_step
-        x1 = self._clamp(self._x + self._speed * h)
+        x1 = self._clamp(self._x + self._speed * h, fresh=True)
         # predict with the droppers' states that the likely end forces (the force extrapolated
         # with its last rate) will leave, so that a master's step seldom changes them
         f_likely = self._f + self._rate * h
@@ -288,6 +295,7 @@ class CatenaryStepper:
         self.dyn.set_state(dyn_state)
         self._x, self._speed, self._f, self._rate = x.copy(), speed.copy(), f.copy(), rate.copy()
         self._active = np.asarray(active, bool).copy()
+        self._all_active = bool(self._active.all())
         self._outputs()
 
     def support_uplift(self):

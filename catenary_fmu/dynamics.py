@@ -85,6 +85,10 @@ class DynamicSetup:
     support_dofs: np.ndarray
 
 
+_NO_WINDOW = np.zeros(0, int)
+_NO_WINDOW.setflags(write=False)
+
+
 @dataclass(frozen=True)
 class CatenaryState:
     """A deep copy of the dynamic state (reduced displacement, velocity, acceleration vectors).
@@ -99,8 +103,9 @@ class CatenaryState:
     load_x: np.ndarray = field(default_factory=lambda: np.zeros(0))
     load_f: np.ndarray = field(default_factory=lambda: np.zeros(0))
     # the windowed model's window (first and last fine span) the vectors are coordinates of;
-    # empty for the other models (catenary_fmu/window.py)
-    window: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    # empty for the other models (catenary_fmu/window.py; one shared read-only empty array:
+    # a state is made every step)
+    window: np.ndarray = field(default_factory=lambda: _NO_WINDOW)
 
     def copy(self) -> "CatenaryState":
         X = _block(self)

@@ -893,11 +893,16 @@ class ModalCatenaryDynamics(CatenaryDynamics):
             return hit
         P, D = x.size, self.k_d.size
         all_loaded = lkey == b"\x01" * P
+        rs = None
         if P == 1:
             k, c = self._hermite(float(x[0]))
             e, coef = [k], np.array([c])
-            phi = coef @ self._element_rows(k)
-            sm = coef @ tab.small[k]
+            if self.use_kernels:
+                phi, sm, rs = modal_kernels.position(self._P_cw, self._el_cols, tab.small,
+                                                     self._Rs, np.array(e), coef)
+            else:
+                phi = coef @ self._element_rows(k)
+                sm = coef @ tab.small[k]
         else:
             e, coef = self._locate_uncached(x)
             e = e.tolist()
@@ -939,7 +944,8 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         else:
             btZa0, pzl = bt * loaded, pz * loaded[:, None]
         pos = _Position(phi, phis, static, Rl, phiZa0, near, G0, H0, btZa0, pz, pzl,
-                        self._rs_of(e, coef), key, all_loaded, loaded.copy())
+                        self._rs_of(e, coef) if rs is None else rs, key, all_loaded,
+                        loaded.copy())
         if len(tab.positions) > 8:
             tab.positions.clear()
         tab.positions[(key, lkey, self.use_kernels)] = pos

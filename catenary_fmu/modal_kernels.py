@@ -41,7 +41,8 @@ def enabled() -> bool:
     yes, true); unset or anything else: off."""
     return INSTALLED and os.environ.get(SWITCH, "").strip().lower() in ("1", "on", "yes", "true")
 
-KERNELS = ("free_step", "elongations", "slack_step", "slack_test", "commit_step", "uplift")
+KERNELS = ("free_step", "elongations", "position", "slack_step", "slack_test", "commit_step",
+           "uplift")
 
 
 def __getattr__(name: str):

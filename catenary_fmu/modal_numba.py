@@ -49,6 +49,33 @@ def free_step(X4, PX, A4, f0, phi0, saf, n_start, phi, Xf, wv):
         wv[p, 1] = c
 
 @_jit
+def position(P_cw, el_cols, small, Rs, e, coef):
+    """(phi, sm, rs) at loads in contact-wire elements e with cubic Hermite coefficients coef
+    (P, 4): the mode shapes phi (P, m) = coef_p @ P_cw[el_cols[e_p]], the per-element table's
+    row sm (P, W) = coef_p @ small[e_p] and the steady arms' residual uplift per unit load
+    rs (S, P) = coef_p @ Rs[el_cols[e_p]] (modal.py, _position)."""
+    P = e.size
+    m = P_cw.shape[1]
+    W = small.shape[2]
+    S = Rs.shape[1]
+    phi = np.empty((P, m))
+    sm = np.empty((P, W))
+    rs = np.empty((S, P))
+    for p in range(P):
+        k = e[p]
+        r0, r1, r2, r3 = el_cols[k, 0], el_cols[k, 1], el_cols[k, 2], el_cols[k, 3]
+        c0, c1, c2, c3 = coef[p, 0], coef[p, 1], coef[p, 2], coef[p, 3]
+        for i in range(m):
+            phi[p, i] = (c0 * P_cw[r0, i] + c1 * P_cw[r1, i] + c2 * P_cw[r2, i]
+                         + c3 * P_cw[r3, i])
+        for j in range(W):
+            sm[p, j] = (c0 * small[k, 0, j] + c1 * small[k, 1, j] + c2 * small[k, 2, j]
+                        + c3 * small[k, 3, j])
+        for j in range(S):
+            rs[j, p] = c0 * Rs[r0, j] + c1 * Rs[r1, j] + c2 * Rs[r2, j] + c3 * Rs[r3, j]
+    return phi, sm, rs
+
+@_jit
 def slack_step(h0, K1, W, BmT, idx, cu, X4, Xf, W1, pz, pzl, bBtZs, bt_taut, btZa0,
                phiZa0, near, Rl, static, wv, bdt2, gdt):
     """The slack droppers' Woodbury correction of a prediction (modal.py, predict, _slack_set):

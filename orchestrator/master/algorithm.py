@@ -52,7 +52,7 @@ class FmuAlgorithm(Algorithm):
     def do_step(self, t, dt, x0, x1, speed) -> Tick:
         f1, answer = self.advance(t, dt, x0, speed)
         self.prev, self.f_prev, self.answer = self.answer, self.f, answer
-        if not math.isfinite(float(answer.values.sum()) + float(f1.sum())):
+        if not math.isfinite(answer.total + sum(f1.tolist())):  # floats: a few us less
             raise self.system.non_finite(t + dt, answer, f1)
         self.f = f1
         return Tick(x1, f1, answer.wire_height, answer.wire_velocity, self.system.heads,

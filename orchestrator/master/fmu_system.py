@@ -49,6 +49,7 @@ class CatenaryAnswer:
     wire_height_free: np.ndarray | None  # (P,) the prediction of the next step, when read
     compliance: np.ndarray | None  # (P, P)
     support_uplift: np.ndarray  # (S,)
+    total: float  # the sum of the values (not finite when one of them is not)
 
 
 class FmuSystem:
@@ -279,7 +280,10 @@ class FmuSystem:
     def catenary_answer(self, values=None) -> CatenaryAnswer:
         """The catenary's outputs by name (read now when `values` is None)."""
         P = self.n_pantographs
-        vals = np.array(self.cat.get_real(self._answer_names) if values is None else values)
+        if values is None:
+            values = self.cat.get_real(self._answer_names)
+        total = sum(values) if isinstance(values, list) else float(np.sum(values))
+        vals = np.array(values, float)
         if self._prediction:
             free = vals[2 * P:3 * P]
             G = vals[3 * P:3 * P + P * P].reshape(P, P)
@@ -287,12 +291,12 @@ class FmuSystem:
         else:
             free = G = None
             uplift = vals[2 * P:]
-        return CatenaryAnswer(vals, vals[:P], vals[P:2 * P], free, G, uplift)
+        return CatenaryAnswer(vals, vals[:P], vals[P:2 * P], free, G, uplift, total)
 
     def step_catenary(self, t, dt, x, speed, f, rate) -> CatenaryAnswer:
         """One catenary step from positions x with the force f and its rate over the step."""
-        cat_in = [val for k in range(self.n_pantographs)
-                  for val in (x[k], speed, f[k], rate[k])]
+        cat_in = [val for xk, fk, rk in zip(x.tolist(), f.tolist(), rate.tolist())
+                  for val in (xk, speed, fk, rk)]
         try:
             self._set_cat(cat_in)
             self.cat.raw_step(t, dt)

@@ -79,7 +79,7 @@ class PredictedImplicit(FmuAlgorithm):
             self._pan_out = [p.fast(["contact_force", "head_height"])[1] for p in sys_.pans]
         f = np.empty(sys_.n_pantographs)
         for k, p in enumerate(sys_.pans):
-            cross = float(G[k] @ f0) - G[k, k] * f0[k]
+            cross = float(G[k] @ f0) - G[k, k] * f0[k] if sys_.n_pantographs > 1 else 0.0
             try:
                 self._pan_io[k]([a.wire_height[k], a.wire_velocity[k], speed,
                                  a.wire_height_free[k] + cross, G[k, k]])
