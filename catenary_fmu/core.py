@@ -215,7 +215,11 @@ class CatenaryStepper:
         elif self._pred is not None and self._matches(dt, x, x1, f):
             pred = self._pred
             if self.dyn.commit(pred, f1):  # the predicted step: its end values are affine in f1
-                heights = (pred.w_free + pred.G @ f1, pred.v_free + pred.H @ f1)
+                if n == 1:  # G @ f1 of one slot: its product (the same number, no matmul)
+                    heights = (pred.w_free + pred.G[:, 0] * f1[0],
+                               pred.v_free + pred.H[:, 0] * f1[0])
+                else:
+                    heights = (pred.w_free + pred.G @ f1, pred.v_free + pred.H @ f1)
                 # the positions the committed step ended at (within 1 nm of x1): the next
                 # prediction starts from them, so the model finds their tables made (the modal
                 # core's position tables, the start loads' term) instead of making them again

@@ -1,17 +1,17 @@
 """Compiled kernels of the modal catenary's step (modal.py): with numba installed (the `fast`
-extra: `pip install ocl-cosim[fast]`) the step's passes over the modes can run as four compiled
-kernels instead of numpy calls; the numpy step gives the same numbers to round-off
-(tests/test_modal_step.py runs both against the reference).
+extra: `pip install ocl-cosim[fast]`) the step runs as a few compiled kernels (position tables,
+free step, the droppers' float32 slack-test pass, the slack correction, the slack test, the
+commit with the steady arms' uplift) instead of numpy calls; the numpy step gives the same
+numbers to round-off (tests/test_modal_step.py runs both against the reference).
 
-When they are used (`enabled()`, read when a model is made): OCL_COSIM_NUMBA=1 on, =0 off;
-unset, off, except where a process runs many runs (the sweeps' worker processes set it to 1).
-Loading them costs ~0.9 s in each process (numba's import and its typing context, even with
-the compiled code cached) and they save a few per cent of a step: the seed study's 72-run grid
-on 2 cores with the modes cached, 125.5 s with the numpy step, 104 s with the kernels; one
-EN 50318 run through the FMUs, 0-10 % of its 2.2-2.5 s of stepping, the whole command 0.4-0.9 s
-longer with them (docs/fast_catenary.md, "Cost"). Compiling them costs ~10 s once per machine
-and version of modal_numba.py: the kernels are imported from a copy of that file in the
-machine's cache, beside which numba keeps what it compiled (`_load_kernels`).
+When they are used (`enabled()`, read when a model is made): whenever numba is installed,
+unless OCL_COSIM_NUMBA is 0 (off, no, false). They cost ~0.4 s in each process at the first
+modal step (numba's import and typing context, the compiled code from the cache) and save a
+quarter of a step: EN 50318 300 km/h through the FMUs, stepping 1.90 -> 1.47 s, the whole
+command 3.78 -> 3.74 s; the seed study's 72-run grid (modes cached, 2 workers) 70 s
+(docs/fast_catenary.md, "Cost"). Compiling them costs ~5-10 s once per machine and version of
+modal_numba.py: the kernels are imported from a copy of that file in the machine's cache,
+beside which numba keeps what it compiled (`_load_kernels`).
 
 The kernels reassociate sums (fastmath), so they differ from the numpy step by round-off only.
 """
@@ -37,9 +37,10 @@ SWITCH = "OCL_COSIM_NUMBA"
 
 
 def enabled() -> bool:
-    """Whether a new model uses the kernels: numba installed and OCL_COSIM_NUMBA on (1, on,
-    yes, true); unset or anything else: off."""
-    return INSTALLED and os.environ.get(SWITCH, "").strip().lower() in ("1", "on", "yes", "true")
+    """Whether a new model uses the kernels: numba installed and OCL_COSIM_NUMBA not off (0,
+    off, no, false); unset or anything else: on."""
+    return INSTALLED and os.environ.get(SWITCH, "").strip().lower() not in ("0", "off", "no",
+                                                                             "false")
 
 KERNELS = ("free_step", "elongations", "position", "slack_step", "slack_test", "commit_step",
            "uplift")

@@ -191,12 +191,12 @@ def test_compiled_kernels_load_from_the_machines_cache(tmp_path, cache):
         assert module == "catenary_fmu.modal_numba"
 
 
-@pytest.mark.parametrize("value, on", [(None, False), ("1", True), ("on", True), ("0", False),
-                                       ("off", False), ("maybe", False)])
-def test_the_kernels_are_used_only_when_switched_on(monkeypatch, value, on):
-    """OCL_COSIM_NUMBA=1 (on, yes, true) turns the kernels on for new models; unset or
-    anything else leaves the numpy step (their ~0.9 s of loading per process pays only over
-    many runs: the sweeps' workers switch them on, tests/test_sweep.py)."""
+@pytest.mark.parametrize("value, on", [(None, True), ("1", True), ("on", True), ("0", False),
+                                       ("off", False), ("False", False), ("maybe", True)])
+def test_the_kernels_are_used_unless_switched_off(monkeypatch, value, on):
+    """With numba installed new models use the compiled kernels unless OCL_COSIM_NUMBA is 0
+    (off, no, false, any case): they pay back their ~0.4 s of loading within one EN 50318 run
+    through the FMUs (docs/fast_catenary.md, "Cost"); without numba the numpy step."""
     if value is None:
         monkeypatch.delenv(modal_kernels.SWITCH, raising=False)
     else:

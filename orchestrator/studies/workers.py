@@ -79,8 +79,9 @@ def run_row(make_scenario: Callable[[], Scenario], driver: str, overrides: tuple
 # work that will never come.
 _WORKER = {"event": None, "parent": None, "signalled": False, "busy": False}
 # Settings of a process that runs many runs, unless the environment has its own: the modal
-# catenary's compiled kernels (catenary FMU's OCL_COSIM_NUMBA) cost ~0.9 s to load in each
-# process and save a few per cent of every step, a gain only over many runs (docs/sweeps.md)
+# catenary's compiled kernels (catenary FMU's OCL_COSIM_NUMBA; on wherever numba is installed
+# since they pay back their loading within one run, and kept explicit here: a worker's runs
+# are the ones they pay most for, docs/sweeps.md)
 MANY_RUNS_ENV = {"OCL_COSIM_NUMBA": "1"}
 WATCH_INTERVAL_S = 0.5  # how often a worker looks whether the sweep's process is still there
 
