@@ -292,6 +292,8 @@ class LumpedPantograph:
         self._operators: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self._plans: dict[float, _Plan] = {}
         self._affine: dict[tuple[float, bool], np.ndarray] = {}  # `_affine_operator`
+        self._ramp_columns: dict[int, tuple] = {}  # `_end_height_moved`
+        self._last_affine = None  # (operator, output) of the last step, when it used one
         self._force_key: tuple[float, float, float] | None = None  # (speed, preload, change)
         self._force_vector: tuple[float, ...] = ()
         self._uplift_change = 0.0
@@ -422,7 +424,9 @@ class LumpedPantograph:
         if (min(ends) >= 0.0) if contact else (max(ends) < 0.0):  # no contact switch
             self._u, self._v, self._a = tuple(y[:n]), tuple(y[n:2 * n]), tuple(y[2 * n:3 * n])
             penetration = ends[-1]
+            self._last_affine = (op, y)  # step_against's correction of the end height
         else:  # the contact switches within the step: sub-step by sub-step
+            self._last_affine = None
             self._u, self._v, self._a, contact, penetration = self._substeps(
                 self._u, self._v, self._a, contact, self._force_vector, w0, w1 - w0,
                 self._ref, plan)
@@ -480,10 +484,37 @@ class LumpedPantograph:
             f_new = f + r / (1.0 - slope * g)
             if not lo < f_new < hi:
                 f_new = 0.5 * (lo + hi) if math.isfinite(hi) else max(2.0 * f, f + abs(r))
+            if it == 0 and self._end_height_moved(g * (f_new - f), f_new, w_free + g * f_new):
+                return w_free + g * f_new
             f = f_new
         logger.warning("pantograph: implicit contact with the wire did not converge in 40 trial "
                        "steps (residual %.3e N)", r)
         return w_end
+
+    def _end_height_moved(self, dw: float, f_end: float, w_end: float) -> bool:
+        """After an in-contact step without a contact switch (the affine operator's): the same
+        step with its end wire height moved by dw, as the operator's column of the height ramp
+        times dw (the step is affine in it: the full step's numbers to round-off, for a sixth
+        of its cost), kept if the contact holds through it and the end force is f_end (to the
+        tolerance of `step_against`); otherwise nothing changes and False."""
+        last = self.__dict__.get("_last_affine")
+        if last is None or not self._contact:
+            return False
+        op, y = last
+        n = self._n
+        col = self._ramp_columns.get(id(op))
+        if col is None or col[0] is not op:
+            col = self._ramp_columns[id(op)] = (op, op[:, 3 * n + 1].tolist())
+        y2 = [a + dw * b for a, b in zip(y, col[1])]
+        if min(y2[3 * n:]) < 0.0:  # the contact would open within the step
+            return False
+        p = self._ks * y2[-1]
+        if abs(p - f_end) > 1e-9 * max(1.0, abs(p)):
+            return False
+        self._u, self._v, self._a = tuple(y2[:n]), tuple(y2[n:2 * n]), tuple(y2[2 * n:3 * n])
+        self._force, self._wire = p, w_end
+        self._last_affine = (op, y2)
+        return True
 
     def _fields(self) -> tuple:
         """The state a step changes (the reference height and the preload it does not), as

@@ -18,8 +18,7 @@ as a `CatenaryAnswer` whose fields are named; the flat value array is read with 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
@@ -38,10 +37,9 @@ SETTLE_PROBE_N = 10.0  # force step of the statics' compliance by finite differe
 SETTLED_N = 1e-3  # the force change over the last update that counts as settled
 
 
-@dataclass(frozen=True)
-class CatenaryAnswer:
+class CatenaryAnswer(NamedTuple):
     """The catenary's outputs after a step (or at the start), by name; `values` is the flat
-    array as read (one getReal)."""
+    array as read (one getReal). (A named tuple: one is made every step.)"""
 
     values: np.ndarray
     wire_height: np.ndarray  # (P,)
