@@ -50,6 +50,7 @@ def __getattr__(name: str):
     """The compiled kernels (modal_numba.py), loaded on first use."""
     if name in KERNELS and INSTALLED:
         kernels = _load_kernels()
+        kernels.warm()  # every kernel's code loaded (or compiled) now, in the model's set-up
         for k in KERNELS:
             globals()[k] = getattr(kernels, k)
         return globals()[name]

@@ -257,3 +257,31 @@ def uplift(sup_Phi, u, rs, f):
             c += rs[j, p] * f[p]
         out[j] = c
     return out
+
+
+def warm() -> None:
+    """Each kernel once on small arrays of the types modal.py passes (C-contiguous float64
+    arrays, int64 indices, a float32 B^T, read-only and writable bool masks): numba loads the
+    compiled code from its cache (or compiles it) now, while the model is set up, instead of
+    at the step where a kernel is first met (a first slack dropper, a first commit)."""
+    m, D, S, P, E, W = 8, 3, 2, 1, 3, 9 + 2 * 3
+    f64 = np.zeros
+    X4, PX, A4 = f64((4, m)), f64((3, m)), f64((3, 4))
+    Xf, wv, X1, phi = f64((3, m)), f64((P, 2)), f64((4, m)), f64((P, m))
+    f, s1 = f64(P), f64(m)
+    free_step(X4, PX, A4, f, phi, s1, 1, phi, Xf, wv)
+    elongations(np.zeros((D, m), np.float32), s1, np.zeros(2, np.int64), f64((D, 2)))
+    position(f64((m, m)), np.zeros((E, 4), np.int64), f64((E, 4, W)), f64((m, S)),
+             np.zeros(P, np.int64), f64((P, 4)))
+    idx = np.zeros(1, np.int64)
+    near = np.ones((P, P), np.bool_)
+    for mask in (near, near.copy()):
+        mask.setflags(write=mask is not near)
+        slack_step(f64(1), f64((1, 1)), f64((1, 1)), f64((D, m)), idx, f64(3), X4, Xf,
+                   f64((1, 1)), f64((P, D)), f64((P, D)), f64((D, 1)), f64(D), f64((D, P)),
+                   f64((P, P)), mask, f64((P, P)), f64(P), wv, 0.0, 0.0)
+    slack_test(f64(D), f64((D, P)), f, f64(D), f64(D), f64(D), f64((D, m)), s1, f64(D),
+               np.zeros(D, np.bool_), f64(0))
+    commit_step(X4, Xf, phi, s1, f, f64((m, 0)), f64((0, 1 + P)), A4, X1, f64((S, m)),
+                f64((S, P)), f, f64(S))
+    uplift(f64((S, m)), s1, f64((S, P)), f)
