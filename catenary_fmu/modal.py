@@ -588,8 +588,10 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         return hit
 
     # --- stepping ------------------------------------------------------------------------------
-    # One step is a few numpy calls on preallocated arrays, or three compiled kernels where numba
-    # is installed (modal_kernels.py; docs/fast_catenary.md, "Cost"): the state is one (4, m)
+    # One step is a few numpy calls on preallocated arrays, or six compiled kernels where numba
+    # is installed (modal_kernels.py: the position tables, the free step, the droppers' float32
+    # elongations, the slack correction, the slack test, the commit with the steady arms'
+    # uplift; docs/fast_catenary.md, "Cost"): the state is one (4, m)
     # array [u; v; a; scratch], so that the free end state and the committed end state are one
     # small matrix product each ([u_free; v_free; a_free] = A4 @ [u; v; a; a_free]); what
     # depends on a load's position is its element's mode-shape rows (a view) and one product
