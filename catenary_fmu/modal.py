@@ -905,6 +905,12 @@ class ModalCatenaryDynamics(CatenaryDynamics):
             else:
                 phi = coef @ self._element_rows(k)
                 sm = coef @ tab.small[k]
+        elif self.use_kernels:
+            e, coef = self._locate_uncached(x)
+            phi, sm, rs = modal_kernels.position(self._P_cw, self._el_cols, tab.small, self._Rs,
+                                                 np.ascontiguousarray(e, np.int64),
+                                                 np.ascontiguousarray(coef))
+            e = e.tolist()
         else:
             e, coef = self._locate_uncached(x)
             e = e.tolist()
