@@ -500,6 +500,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         zeros = np.zeros(m)
         self._state = CatenaryState(time=0.0, u=u, v=zeros.copy(), a=zeros.copy(), slack=slack,
                                     load_x=x.copy(), load_f=f.copy())
+        self._kernels_loaded()
         self._last = (x, f)
         self._base = None
         self._fbase = self._rs_last = self._t1 = None
@@ -844,7 +845,14 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         return _FreeElongations((self.BmT32 @ uf.astype(np.float32)).astype(np.float64), uf,
                                 self._bt32_bound @ norms)
 
+    def _kernels_loaded(self) -> None:
+        """With the kernels switched on, they are loaded now (set-up), or the numpy step is
+        taken where they cannot be (modal_kernels.load says why)."""
+        if self.use_kernels and not modal_kernels.load():
+            self.use_kernels = False
+
     def _step_tables(self, dt: float) -> "_StepTables":
+        self._kernels_loaded()
         op = self.operator(dt)
         if self._el_row0 is None:
             # each contact-wire element's mode-shape rows: a view of _P_cw where its four DOFs

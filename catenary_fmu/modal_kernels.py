@@ -46,13 +46,35 @@ KERNELS = ("free_step", "elongations", "position", "slack_step", "slack_test", "
            "uplift")
 
 
+_LOADED: dict = {}  # "state": True once loaded, or why they could not be
+
+
+def load() -> bool:
+    """The kernels loaded (modal_numba.py, every kernel's compiled code warmed: `warm`), once
+    per process: True when they can be used. Where numba is installed but they cannot be loaded
+    (a broken numba or llvmlite, a compiler error), False, said once in the progress log: the
+    model then takes the numpy step (the same numbers to round-off) instead of failing."""
+    if "state" not in _LOADED:
+        try:
+            kernels = _load_kernels()
+            kernels.warm()  # every kernel's code loaded (or compiled) now, in the set-up
+            for k in KERNELS:
+                globals()[k] = getattr(kernels, k)
+            _LOADED["state"] = True
+        except Exception as exc:  # noqa: BLE001 - any failure: the numpy step instead
+            _LOADED["state"] = f"{type(exc).__name__}: {exc}"
+            logging.getLogger(PROGRESS_LOGGER).warning(
+                "catenary: numba is installed but the modal step's compiled kernels could not "
+                "be loaded (%s); the numpy step runs instead (the same results to round-off, "
+                "slower; OCL_COSIM_NUMBA=0 skips the attempt)", _LOADED["state"])
+    return _LOADED["state"] is True
+
+
 def __getattr__(name: str):
     """The compiled kernels (modal_numba.py), loaded on first use."""
     if name in KERNELS and INSTALLED:
-        kernels = _load_kernels()
-        kernels.warm()  # every kernel's code loaded (or compiled) now, in the model's set-up
-        for k in KERNELS:
-            globals()[k] = getattr(kernels, k)
+        if not load():
+            raise RuntimeError(f"the modal kernels could not be loaded: {_LOADED['state']}")
         return globals()[name]
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 

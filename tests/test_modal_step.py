@@ -230,6 +230,29 @@ def _run_states(dyn, n=400, x0=(40.0, 80.0), speed=83.3):
     return out
 
 
+@pytest.mark.skipif(not modal_kernels.INSTALLED, reason="numba is not installed (the fast extra)")
+def test_kernels_that_cannot_be_loaded_leave_the_numpy_step(statics, monkeypatch, caplog):
+    """numba installed but its kernels not loadable (a broken llvmlite, say): a model that asked
+    for them takes the numpy step, with the numpy step's numbers, and says so once."""
+    def broken():
+        raise ImportError("llvmlite is broken here")
+
+    monkeypatch.setattr(modal_kernels, "_LOADED", {})
+    monkeypatch.setattr(modal_kernels, "_load_kernels", broken)
+    asked = ModalCatenaryDynamics.from_statics(statics)
+    asked.use_kernels = True
+    plain = ModalCatenaryDynamics.from_statics(statics)
+    plain.use_kernels = False
+    with caplog.at_level("WARNING", logger="ocl_cosim.progress"):
+        got = _run_states(asked, n=60)
+    assert asked.use_kernels is False
+    for (u, s), (u_ref, s_ref) in zip(got, _run_states(plain, n=60)):
+        np.testing.assert_array_equal(u, u_ref)
+        np.testing.assert_array_equal(s, s_ref)
+    said = [r.getMessage() for r in caplog.records if "could not be loaded" in r.getMessage()]
+    assert len(said) == 1 and "llvmlite is broken here" in said[0] and "numpy step" in said[0]
+
+
 @pytest.mark.parametrize("kernels", KERNELS)
 def test_the_float32_slack_test_decides_as_the_float64_product(statics, monkeypatch, kernels):
     """The droppers' free elongations come from a float32 copy of B^T (half the step's largest
