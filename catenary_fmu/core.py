@@ -282,6 +282,13 @@ class CatenaryStepper:
             self._predict()
         return self._pred.w_free.copy()
 
+    def prediction(self) -> tuple[np.ndarray, np.ndarray]:
+        """(w_free, G) of the prediction, made on first use as for `w_free`: the stepper's own
+        arrays (read them, do not keep them: a caller that copies them saves the copies)."""
+        if self._pred is None:
+            self._predict()
+        return self._pred.w_free, self._pred.G
+
     @property
     def G(self) -> np.ndarray:
         """The prediction's compliance: w_next = w_free + G f_end (m/N); see `w_free`."""

@@ -292,8 +292,7 @@ class Catenary(kit.Slave):
         if self._prediction_copied:
             return
         if self._stepper is not None:
-            self._w_free[:] = self._stepper.w_free
-            self._compliance[:] = self._stepper.G
+            self._w_free[:], self._compliance[:] = self._stepper.prediction()
         self._prediction_copied = True
 
     # -- stepping -------------------------------------------------------------------------------

@@ -3,13 +3,14 @@ read-only view; algorithms return one after each step)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 
-@dataclass(frozen=True)
-class Tick:
+class Tick(NamedTuple):
+    """(A named tuple: immutable, and one is made every step.)"""
+
     x_m: np.ndarray  # (P,) pantograph positions
     contact_force_N: np.ndarray  # (P,)
     wire_height_m: np.ndarray  # (P,) the contact wire at each pantograph
