@@ -6,9 +6,12 @@ other, a load without end force, another rho_inf and a roll-back. No timing here
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 import pytest
 
+from catenary_fmu.cache import PROGRESS_LOGGER
 from catenary_fmu.catenary import MeshOptions
 from catenary_fmu.core import CatenaryStepper
 from catenary_fmu.dynamics import DynamicsOptions
@@ -231,7 +234,7 @@ def _run_states(dyn, n=400, x0=(40.0, 80.0), speed=83.3):
 
 
 @pytest.mark.skipif(not modal_kernels.INSTALLED, reason="numba is not installed (the fast extra)")
-def test_kernels_that_cannot_be_loaded_leave_the_numpy_step(statics, monkeypatch, caplog):
+def test_kernels_that_cannot_be_loaded_leave_the_numpy_step(statics, monkeypatch):
     """numba installed but its kernels not loadable (a broken llvmlite, say): a model that asked
     for them takes the numpy step, with the numpy step's numbers, and says so once."""
     def broken():
@@ -243,13 +246,24 @@ def test_kernels_that_cannot_be_loaded_leave_the_numpy_step(statics, monkeypatch
     asked.use_kernels = True
     plain = ModalCatenaryDynamics.from_statics(statics)
     plain.use_kernels = False
-    with caplog.at_level("WARNING", logger="ocl_cosim.progress"):
+    said = []
+
+    class Said(logging.Handler):  # on the progress logger itself: it may not propagate
+        def emit(self, record):
+            said.append(record.getMessage())
+
+    progress = logging.getLogger(PROGRESS_LOGGER)
+    handler = Said(logging.WARNING)
+    progress.addHandler(handler)
+    try:
         got = _run_states(asked, n=60)
+    finally:
+        progress.removeHandler(handler)
     assert asked.use_kernels is False
     for (u, s), (u_ref, s_ref) in zip(got, _run_states(plain, n=60)):
         np.testing.assert_array_equal(u, u_ref)
         np.testing.assert_array_equal(s, s_ref)
-    said = [r.getMessage() for r in caplog.records if "could not be loaded" in r.getMessage()]
+    said = [m for m in said if "could not be loaded" in m]
     assert len(said) == 1 and "llvmlite is broken here" in said[0] and "numpy step" in said[0]
 
 
