@@ -504,6 +504,8 @@ class LumpedPantograph:
         n = self._n
         col = self._ramp_columns.get(id(op))
         if col is None or col[0] is not op:
+            if len(self._ramp_columns) > 32:  # operators made again (their cache was cleared)
+                self._ramp_columns.clear()
             col = self._ramp_columns[id(op)] = (op, op[:, 3 * n + 1].tolist())
         y2 = [a + dw * b for a, b in zip(y, col[1])]
         if min(y2[3 * n:]) < 0.0:  # the contact would open within the step
