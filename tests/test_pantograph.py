@@ -625,3 +625,40 @@ def test_step_against_a_compliant_wire_solves_the_contact_implicitly():
     k_eff = wire_stiffness(p)
     expected = (uplift(p, 0.0) - k_eff * 0.01) / (1 + k_eff * g)
     assert model.contact_force == pytest.approx(expected, rel=1e-6)
+
+
+def test_step_against_takes_the_full_trials_numbers_with_the_affine_second_trial(monkeypatch):
+    """step_against's second trial is the first one's affine output moved along the height
+    ramp (in contact, no switch), else a full trial: over a wire that lifts the head off and
+    lets it land again (contact lost and regained, steps with a switch), the forces, heights
+    and states are the full trials' to round-off, and the affine path is taken most of the
+    time."""
+    p = load_preset("en50318-2002")
+
+    def run(affine: bool):
+        model = LumpedPantograph(p, max_substep=1e-3)
+        model.initialize(WIRE_HEIGHT_M, speed=0.0)
+        if not affine:
+            monkeypatch.setattr(model, "_end_height_moved", lambda *a: False)
+        taken, out = [0], []
+        if affine:
+            real = model._end_height_moved
+
+            def counted(*a):
+                ok = real(*a)
+                taken[0] += ok
+                return ok
+            monkeypatch.setattr(model, "_end_height_moved", counted)
+        w = WIRE_HEIGHT_M
+        for i in range(3000):  # a wire that jumps up 8 cm at 4 Hz: the head leaves it
+            w_free = WIRE_HEIGHT_M + 0.04 * (1.0 + np.sign(np.sin(2 * np.pi * 4.0 * i * 1e-3)))
+            w = model.step_against(1e-3, w, 0.0, 0.0, w_free, 2.0e-4)
+            out.append((model.contact_force, model.head_height, w, model.in_contact))
+        return np.array(out, float), taken[0]
+
+    full, _ = run(False)
+    fast, taken = run(True)
+    assert not full[:, 3].all() and full[:, 3].any()  # contact lost and regained
+    assert taken > 2000
+    np.testing.assert_allclose(fast[:, :3], full[:, :3], rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(fast[:, 3], full[:, 3])
