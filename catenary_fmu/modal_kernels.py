@@ -100,7 +100,7 @@ def _load_kernels():
                 partial.write_bytes(text)
                 os.replace(partial, target)
                 logging.getLogger(PROGRESS_LOGGER).info(
-                    "catenary: compiling the modal step's kernels (about 10 s, once per machine "
+                    "catenary: compiling the modal step's kernels (about 5 s, once per machine "
                     "and version; kept in %s)", target.parent)
             spec = importlib.util.spec_from_file_location(name, target)
             module = importlib.util.module_from_spec(spec)
