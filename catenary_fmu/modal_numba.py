@@ -11,34 +11,48 @@ import numpy as np
 _jit = numba.njit(cache=True, fastmath=True, nogil=True)
 
 @_jit
+def _plus_loads(base, s, f, phi, n, out):
+    """out = base + s * (f[:n] @ phi[:n]) elementwise (out may be base): the loads' term of
+    an acceleration. The loops have no inner loop over loads (which keeps the compiler from
+    vectorising them)."""
+    m = base.size
+    if n == 1:
+        c = f[0]
+        for i in range(m):
+            out[i] = base[i] + s[i] * (c * phi[0, i])
+        return
+    g = np.zeros(m)
+    for p in range(n):
+        c = f[p]
+        for i in range(m):
+            g[i] += c * phi[p, i]
+    for i in range(m):
+        out[i] = base[i] + s[i] * g[i]
+
+@_jit
+def _newmark_end(X4, A4, X):
+    """X[0], X[1] = u, v at the step's end from X4[:3] = [u; v; a] and the end acceleration
+    X[2] (Newmark: rows 0 and 1 of A4 @ [u; v; a; X[2]])."""
+    a01, a02, a03 = A4[0, 1], A4[0, 2], A4[0, 3]
+    a12, a13 = A4[1, 2], A4[1, 3]
+    for i in range(X4.shape[1]):
+        u, v, a, a1 = X4[0, i], X4[1, i], X4[2, i], X[2, i]
+        X[0, i] = u + a01 * v + a02 * a + a03 * a1
+        X[1, i] = v + a12 * a + a13 * a1
+
+@_jit
 def free_step(X4, PX, A4, f0, phi0, saf, n_start, phi, Xf, wv):
     """The all-taut free end state Xf = [u_free; v_free; a0] of a step from the state
     X4[:3] = [u; v; a]: a0 = PX . [u; v; a] + a_f S^-1 phi0^T f0 (the first n_start loads'
     start forces); puts phi @ [u_free, v_free] in wv (P, 2). (The droppers' B^T u_free is
     modal.py's, from the float32 copy of B^T.)"""
-    # loops without inner loops over loads (which keep the compiler from vectorising them)
     m = X4.shape[1]
     P = phi.shape[0]
-    a01, a02, a03 = A4[0, 1], A4[0, 2], A4[0, 3]
-    a12, a13 = A4[1, 2], A4[1, 3]
     for i in range(m):
         Xf[2, i] = PX[0, i] * X4[0, i] + PX[1, i] * X4[1, i] + PX[2, i] * X4[2, i]
-    if n_start == 1:
-        f = f0[0]
-        for i in range(m):
-            Xf[2, i] += saf[i] * (f * phi0[0, i])
-    elif n_start:
-        g = np.zeros(m)
-        for p in range(n_start):
-            f = f0[p]
-            for i in range(m):
-                g[i] += f * phi0[p, i]
-        for i in range(m):
-            Xf[2, i] += saf[i] * g[i]
-    for i in range(m):
-        u, v, a, a0 = X4[0, i], X4[1, i], X4[2, i], Xf[2, i]
-        Xf[0, i] = u + a01 * v + a02 * a + a03 * a0
-        Xf[1, i] = v + a12 * a + a13 * a0
+    if n_start:
+        _plus_loads(Xf[2], saf, f0, phi0, n_start, Xf[2])
+    _newmark_end(X4, A4, Xf)
     for p in range(P):
         w = 0.0
         c = 0.0
@@ -213,29 +227,12 @@ def commit_step(X4, Xf, phi, s1, f1, Zs, Cm, A4, X1, sup_Phi, rs, fl, up):
         for q in range(P):
             c += Cm[j, 1 + q] * f1[q]
         zz[j] = c
-    a01, a02, a03 = A4[0, 1], A4[0, 2], A4[0, 3]
-    a12, a13 = A4[1, 2], A4[1, 3]
-    # loops without inner loops over loads or droppers (see free_step)
-    if P == 1:
-        f = f1[0]
-        for i in range(m):
-            X1[2, i] = Xf[2, i] + s1[i] * (f * phi[0, i])
-    else:
-        g = np.zeros(m)
-        for p in range(P):
-            f = f1[p]
-            for i in range(m):
-                g[i] += f * phi[p, i]
-        for i in range(m):
-            X1[2, i] = Xf[2, i] + s1[i] * g[i]
-    for j in range(s):
+    _plus_loads(Xf[2], s1, f1, phi, P, X1[2])
+    for j in range(s):  # loops without inner loops over droppers (see _plus_loads)
         z = zz[j]
         for i in range(m):
             X1[2, i] += Zs[i, j] * z
-    for i in range(m):
-        u, v, a, a1 = X4[0, i], X4[1, i], X4[2, i], X1[2, i]
-        X1[0, i] = u + a01 * v + a02 * a + a03 * a1
-        X1[1, i] = v + a12 * a + a13 * a1
+    _newmark_end(X4, A4, X1)
     for j in range(sup_Phi.shape[0]):
         c = 0.0
         for i in range(m):
