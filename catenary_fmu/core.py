@@ -278,9 +278,7 @@ class CatenaryStepper:
         """Predicted wire heights at the slots' ends of a next step of `prediction_step` with
         zero end forces. The prediction is made on first use after a step (a master that does
         not read it, e.g. an explicit one, does not pay for it)."""
-        if self._pred is None:
-            self._predict()
-        return self._pred.w_free.copy()
+        return self.prediction()[0].copy()
 
     def prediction(self) -> tuple[np.ndarray, np.ndarray]:
         """(w_free, G) of the prediction, made on first use as for `w_free`: the stepper's own
@@ -292,9 +290,7 @@ class CatenaryStepper:
     @property
     def G(self) -> np.ndarray:
         """The prediction's compliance: w_next = w_free + G f_end (m/N); see `w_free`."""
-        if self._pred is None:
-            self._predict()
-        return self._pred.G.copy()
+        return self.prediction()[1].copy()
 
     # -- state ---------------------------------------------------------------------------------
     def get_state(self):

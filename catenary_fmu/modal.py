@@ -611,7 +611,6 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         self._fbase = self._buf = self._rs_last = self._t1 = None
         # the compiled kernels where they are switched on (modal_kernels.py), else numpy calls
         self.use_kernels = modal_kernels.enabled()
-        self._no_idx = np.zeros(0, np.int64)
         self._scratch = np.empty(self.n_dofs)  # _free_step's
         self._no_cm = np.zeros((0, 1))
         self._no_zs = np.zeros((self.n_dofs, 0))  # the compiled commit's Zs without slack

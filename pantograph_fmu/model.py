@@ -497,7 +497,7 @@ class LumpedPantograph:
         times dw (the step is affine in it: the full step's numbers to round-off, for a sixth
         of its cost), kept if the contact holds through it and the end force is f_end (to the
         tolerance of `step_against`); otherwise nothing changes and False."""
-        last = self.__dict__.get("_last_affine")
+        last = self._last_affine
         if last is None or not self._contact:
             return False
         op, y = last
