@@ -76,3 +76,37 @@ def test_one_pantographs_contact_solve_is_the_general_solve(case):
     b = _solve_many(trial, f0, G, slope, 1e-7, 40)
     for x, y in zip(a, b):
         assert np.array_equal(x, y)
+
+
+def test_direct_drivers_one_pantograph_solve_is_the_trial_steps_solve(monkeypatch):
+    """One pantograph: the direct driver lets the pantograph core solve the contact in its own
+    step (step_against) instead of trial steps; both find the same end forces (to the trial
+    solve's tolerance, 1e-7 relative) through losses of contact and slack droppers."""
+    from orchestrator.master.monolithic import Monolithic
+
+    v = 360 / 3.6  # with 30 N of static force: in contact about half the time
+    run = dict(speed_m_s=v, start_m=30.0, end_m=30.0 + v * 0.8, time_step_s=DT)
+    cat, pans = {"line": "en50318-2002", "element_length_m": 2.0}, [
+        {"preset": "en50318-2002", "static_force_N": 30.0}]
+    calls = []
+    start = Monolithic.start
+
+    def counting(self, tick):
+        start(self, tick)
+        calls.append(self._against is not None)
+
+    monkeypatch.setattr(Monolithic, "start", counting)
+    own = direct_run(cat, pans, **run)
+
+    def trials_only(self, tick):
+        start(self, tick)
+        self._against = None
+
+    monkeypatch.setattr(Monolithic, "start", trials_only)
+    trials = direct_run(cat, pans, **run)
+    assert calls == [True]
+    f_own, f_trials = own.contact_force_N[:, 0], trials.contact_force_N[:, 0]
+    lost = f_trials <= 1e-5
+    assert 100 < lost.sum() < 700 and np.count_nonzero(np.diff(lost)) > 10  # losses, landings
+    np.testing.assert_allclose(f_own, f_trials, rtol=0, atol=1e-7 * 300.0)
+    np.testing.assert_allclose(own.wire_height_m, trials.wire_height_m, rtol=0, atol=1e-9)

@@ -6,7 +6,8 @@ orchestrator never imports the model packages) and makes their static start; `Mo
 them: within each step the catenary predicts its response to the end-of-step contact forces,
 w = w_free + G f (an affine map, exact for its piecewise-linear step), the pantographs'
 end-of-step forces are found from f = P(w_free + G f) by Newton's method on trial steps of the
-pantographs (state saved and restored), and both then take the step with that force; when a
+pantographs (state saved and restored; a single pantograph whose core has `step_against` solves
+the same equation inside its own step), and both then take the step with that force; when a
 dropper changes state the catenary updates its guess and the step is redone. The result is the
 coupled solution of the two integrators with no splitting error.
 
@@ -98,25 +99,38 @@ class Monolithic(Algorithm):
     def start(self, tick: Tick) -> None:
         self.f, self.w, self.wv = tick.contact_force_N, tick.wire_height_m, tick.wire_velocity_m_s
         self.slope = np.zeros(self.system.n_pantographs)  # dP/dw, Newton's first guess
+        # one pantograph whose core solves the contact against the catenary's prediction in
+        # its own step (PantographCore.step_against: Newton, the second trial as the first's
+        # affine update): the same root as the trial steps below, for a third of their cost
+        pans = self.system.pantographs
+        self._against = getattr(pans[0], "step_against", None) if len(pans) == 1 else None
 
     def do_step(self, t, dt, x0, x1, speed) -> Tick:
         cat, pans = self.system.catenary, self.system.pantographs
         f0, w0, wv0 = self.f, self.w, self.wv
         saved = [p.get_state() for p in pans]
+        against = self._against
         for attempt in range(DROPPER_PASSES):
             pred = cat.predict(dt, x1, f0, x0)
+            if against is not None:  # one pantograph that solves its contact in its step
+                if attempt:
+                    pans[0].set_state(saved[0])
+                against(dt, float(w0[0]), float(wv0[0]), speed, float(pred.w_free[0]),
+                        float(pred.G[0, 0]))
+                f = np.array([pans[0].contact_force])
+            else:
+                def trial(f):
+                    w1 = pred.w_free + pred.G @ f
+                    wv1 = pred.v_free + pred.H @ f
+                    out = np.empty(len(pans))
+                    for k, p in enumerate(pans):
+                        p.set_state(saved[k])
+                        p.step(dt, float(w0[k]), float(wv0[k]), speed, float(w1[k]),
+                               float(wv1[k]))
+                        out[k] = p.contact_force
+                    return out
 
-            def trial(f):
-                w1 = pred.w_free + pred.G @ f
-                wv1 = pred.v_free + pred.H @ f
-                out = np.empty(len(pans))
-                for k, p in enumerate(pans):
-                    p.set_state(saved[k])
-                    p.step(dt, float(w0[k]), float(wv0[k]), speed, float(w1[k]), float(wv1[k]))
-                    out[k] = p.contact_force
-                return out
-
-            f, _, self.slope = solve_contact_forces(trial, f0, pred.G, self.slope)
+                f, _, self.slope = solve_contact_forces(trial, f0, pred.G, self.slope)
             if cat.commit(pred, f, force=attempt == DROPPER_PASSES - 1):
                 self.f = f
                 self.w = pred.w_free + pred.G @ f

@@ -44,6 +44,9 @@ class PantographCore(Protocol):
              wire_velocity_end: float | None = None) -> None: ...
     def get_state(self) -> Any: ...
     def set_state(self, state: Any) -> None: ...
+    # optional: step_against(dt, w0, v0, speed, wire_height_free, compliance) -> w_end, a step
+    # whose end wire height answers its own end force (w_free + compliance f_end), the contact
+    # solved within it; the direct driver uses it for a single pantograph
 
 
 class CoreNotFound(LookupError):
