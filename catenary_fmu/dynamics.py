@@ -172,6 +172,22 @@ def _gather(B: sp.csc_matrix) -> tuple[np.ndarray, np.ndarray]:
     return idx, val
 
 
+def _plus_product(Y: np.ndarray, Z: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """Y + Z @ C for (n, k) Y, (n, s) Z, (s, k) C, in Y's memory order; for a few columns of Z
+    (a step's slack droppers) as column-by-column products (a matmul with an inner dimension of
+    one or two is several times slower; one column: the same numbers)."""
+    s, k = C.shape
+    if s > 2 or not Y.flags.f_contiguous:
+        return Y + Z @ C
+    out = Y.copy(order="F")
+    tmp = np.empty(Y.shape[0])
+    for j in range(s):
+        for c, coef in enumerate(C[j].tolist()):
+            np.multiply(Z[:, j], coef, out=tmp)
+            out[:, c] += tmp
+    return out
+
+
 class BandedCholesky:
     """Cholesky factor of a symmetric positive definite banded sparse matrix (LAPACK dpbtrf /
     dpbtrs). The interleaved node numbering of catenary.py keeps the half-bandwidth at about three
@@ -185,8 +201,10 @@ class BandedCholesky:
                                 "held, or a mass or stiffness is negative")
         self._c = c
 
-    def solve(self, b: np.ndarray) -> np.ndarray:
-        x, info = lapack.dpbtrs(self._c, b, lower=0)
+    def solve(self, b: np.ndarray, overwrite: bool = False) -> np.ndarray:
+        """S^-1 b; `overwrite`: b may be overwritten (and is the answer where it is a
+        contiguous float64 array: no copy)."""
+        x, info = lapack.dpbtrs(self._c, b, lower=0, overwrite_b=overwrite)
         if info != 0:
             raise DynamicsError(f"banded solve failed (LAPACK dpbtrs info {info})")
         return x
@@ -208,6 +226,11 @@ class _Columns:
     def cols(self, j) -> np.ndarray:
         """The columns j, (n, len(j))."""
         j = np.asarray(j)
+        if j.ndim == 1 and 0 < j.size <= 8:  # consecutive columns already solved: a view
+            jl = j.tolist()
+            j0, j1 = jl[0], jl[-1] + 1
+            if j0 >= 0 and jl == list(range(j0, j1)) and self._done[j0:j1].all():
+                return self.A[:, j0:j1]
         todo = j[~self._done[j]]
         if todo.size:
             todo = np.unique(todo)
@@ -336,6 +359,8 @@ class CatenaryDynamics:
         self._cw_full = cw_z
         self._cw_red = self._red[cw_z]
         self._support_red = self._red[np.asarray(setup.support_dofs, int)]
+        self._support_held = self._support_red >= 0  # support_uplift's (0 where rigid)
+        self._support_at = np.maximum(self._support_red, 0)
         # the load wire's free DOFs, and for each element DOF its column among them (-1: fixed)
         self._cw_dofs = np.unique(self._cw_red[self._cw_red >= 0])
         self._cw_col = np.full(self._cw_red.shape, -1)
@@ -414,8 +439,12 @@ class CatenaryDynamics:
         e, coef = self._locate(x)
         idx = self._cw_red[e]
         vals = coef * np.asarray(f, float)[:, None]
-        keep = idx >= 0
-        np.add.at(out, idx[keep], vals[keep])
+        for i, v in zip(idx, vals):  # load by load (np.add.at's order): an element's DOFs differ
+            if i.min() >= 0:
+                out[i] += v
+            else:
+                keep = i >= 0
+                out[i[keep]] += v[keep]
         return out
 
     def _locate(self, x):
@@ -524,7 +553,7 @@ class CatenaryDynamics:
         """Vertical displacement of the contact wire at every support (steady arm) from its
         static position [m] (0 where the support is rigid)."""
         u = self._require().u
-        return np.where(self._support_red >= 0, u[np.maximum(self._support_red, 0)], 0.0)
+        return np.where(self._support_held, u[self._support_at], 0.0)
 
     # --- stepping ------------------------------------------------------------------------------
     def step(self, dt: float, x0, x1, f0, f1) -> None:
@@ -576,33 +605,47 @@ class CatenaryDynamics:
             sidx, Zs, inv_small, BtZs = self._slack_tables(op, slack)
             C = np.zeros((sidx.size, Y0.shape[1]))
             C[:, 0] = self.N0[sidx] + self.k_d[sidx] * self._bt(P4[4], sidx)
-            Y = Y0 + Zs @ (C + inv_small @ (self._bt(Y0, sidx) + BtZs @ C))
+            Y = _plus_product(Y0, Zs, C + inv_small @ (self._bt(Y0, sidx) + BtZs @ C))
         else:
             Y = Y0
         a0 = Y[:, 0]
-        if loaded.all():
+        all_loaded = Y.shape[1] == 1 + x1.size
+        if all_loaded:
             Za = Y[:, 1:]
         else:
             Za = np.zeros((self.n_dofs, x1.size))
             Za[:, loaded] = Y[:, 1:]
         e, coef = self._locate(x1)
         idx = self._cw_red[e]
-        safe, fixed = np.maximum(idx, 0), idx < 0
-
-        def at(vec):  # values of reduced vectors at the load points: (P,) or (P, K)
-            vals = vec[safe]
-            vals[fixed] = 0.0
-            return np.einsum("pa,pa...->p...", coef, vals)
-
+        fixed = idx < 0
+        # the reduced vectors' values at the load points, gathered once: the rows u_hat, v_hat
+        # of P4 (2, P) and the columns a0, S^-1 unit loads of Y (P, 1 + loaded)
+        YP = Y[np.maximum(idx, 0)]
+        PP = P4[:2][:, np.maximum(idx, 0)]
+        if fixed.any():
+            YP[fixed] = 0.0
+            PP[:, fixed] = 0.0
+        at_Y = np.einsum("pa,pak->pk", coef, YP)
+        at_P = np.einsum("pa,kpa->kp", coef, PP)
+        at_a0 = at_Y[:, 0]
+        if all_loaded:
+            at_Za = at_Y[:, 1:]
+        else:
+            at_Za = np.zeros((x1.size, x1.size))
+            at_Za[:, loaded] = at_Y[:, 1:]
         static = np.einsum("pa,pa->p", coef, self.setup.q[self._cw_full[e]])
         # the step's free end (f1 = 0) u_hat + b dt^2 a0, v_hat + g dt a0, read at the loads and
         # the droppers only (no full vectors); the droppers' elongations as an affine map of f1
         bdt2, gdt = b * dt * dt, g * dt
-        at_Za = at(Za)
-        bt_free = self._bt(P4[0]) + bdt2 * self._bt(a0)
-        bt_Za = bdt2 * self._bt(Za)
-        return Prediction(dt=dt, x1=x1, w_free=static + at(P4[0]) + bdt2 * at(a0),
-                          v_free=at(P4[1]) + gdt * at(a0), G=bdt2 * at_Za, H=gdt * at_Za,
+        bY = self._bt(Y)  # b^T a0 and b^T Z_a (loaded columns)
+        bt_free = self._bt(P4[0]) + bdt2 * bY[:, 0]
+        if all_loaded:
+            bt_Za = bdt2 * bY[:, 1:]
+        else:
+            bt_Za = np.zeros((self.k_d.size, x1.size))
+            bt_Za[:, loaded] = bdt2 * bY[:, 1:]
+        return Prediction(dt=dt, x1=x1, w_free=static + at_P[0] + bdt2 * at_a0,
+                          v_free=at_P[1] + gdt * at_a0, G=bdt2 * at_Za, H=gdt * at_Za,
                           _parts=(st, P4, None, a0, Za, x1, bt_free, bt_Za))
 
     def _base_solve(self, st, op, dt, x0, x1, f0, loaded):
@@ -633,8 +676,8 @@ class CatenaryDynamics:
             Y = op.lu.solve(cols)
         else:  # the unit loads' responses from the precomputed S^-1 e_j: one solve, not 1 + P
             Y = np.empty((self.n_dofs, 1 + n_l), order="F")
-            Y[:, 0] = op.lu.solve(rhs)
-            e, coef = self._locate(x1[loaded])
+            Y[:, 0] = op.lu.solve(rhs, overwrite=True)  # rhs is this step's own
+            e, coef = self._locate(x1 if n_l == x1.size else x1[loaded])
             jj = self._cw_col[e]
             w = np.where(jj >= 0, (1.0 - af) * coef, 0.0)
             for k in range(n_l):
@@ -657,10 +700,10 @@ class CatenaryDynamics:
         f1 = np.atleast_1d(np.asarray(f1, float))
         slack = self._slack_after(pred, f1)
         x1, dt = pred._parts[5], pred.dt
-        if not force and not np.array_equal(slack, st.slack):
+        if not force and slack.tobytes() != st.slack.tobytes():
             self._state = replace(st, slack=slack)
             return False
-        u1, v1, a1, _ = self._end_state(pred, f1)
+        u1, v1, a1 = self._end_motion(pred, f1)
         self._state = self._next_state(st, dt, u1, v1, a1, slack, x1, f1)
         self._last = (x1, f1)
         return True
@@ -684,9 +727,9 @@ class CatenaryDynamics:
     def _next_state(self, st, dt, u1, v1, a1, slack, x1, f1) -> CatenaryState:
         return CatenaryState(time=st.time + dt, u=u1, v=v1, a=a1, slack=slack)
 
-    def _end_state(self, pred: Prediction, f1: np.ndarray):
-        """(u1, v1, a1, slack) of the step with end forces f1: rows of one (3, n) block, so the
-        next step reads the state with one small product."""
+    def _end_motion(self, pred: Prediction, f1: np.ndarray):
+        """(u1, v1, a1) of the step with end forces f1: rows of one (3, n) block, so the next
+        step reads the state with one small product."""
         P, a0, Za = pred._parts[1], pred._parts[3], pred._parts[4]
         dt, b, g = pred.dt, self.nb, self.gamma
         X = np.empty((3, self.n_dofs))
@@ -697,7 +740,7 @@ class CatenaryDynamics:
         u1 += P[0]
         np.multiply(a1, g * dt, out=v1)
         v1 += P[1]
-        return u1, v1, a1, self._slack_after(pred, f1)
+        return u1, v1, a1
 
     # --- helpers -------------------------------------------------------------------------------
     def _bt(self, y: np.ndarray, idx=None) -> np.ndarray:

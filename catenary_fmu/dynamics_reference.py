@@ -85,11 +85,12 @@ class ReferenceCatenaryDynamics(CatenaryDynamics):
         self._base = (st, key, out)
         return out
 
-    def _end_state(self, pred: Prediction, f1: np.ndarray):
+    def _end_motion(self, pred: Prediction, f1: np.ndarray):
+        # (named _end_state at cd6d264, where it also returned the slack test commit had made)
         _, u_hat, v_hat, a0, Za = pred._parts[:5]
         a1 = a0 + Za @ f1
         dt, b, g = pred.dt, self.nb, self.gamma
         u1 = u_hat + b * dt * dt * a1
         v1 = v_hat + g * dt * a1
-        return u1, v1, a1, self._slack_after(pred, f1)
+        return u1, v1, a1
 

@@ -766,16 +766,6 @@ class ModalCatenaryDynamics(CatenaryDynamics):
             e[idx] = (btZa[idx] @ f1 + bt_free[idx]) * self.k_d[idx] + self.N0[idx]
         return e < 0.0
 
-    def _end_state(self, pred: Prediction, f1: np.ndarray):
-        st, Xf, pos, fix, tab = pred._parts[:5]
-        f1e = f1 if pos.all_loaded else f1 * pos.loaded
-        a1 = Xf[2] + (f1e @ pos.phi) * tab.op.s_inv_1af
-        if fix is not None:
-            sl, Cm = fix
-            a1 = a1 + tab.op.Z[:, sl.idx] @ (Cm[:, 0] + Cm[:, 1:] @ f1)
-        X1 = tab.A4 @ np.vstack([st.u, st.v, st.a, a1])
-        return X1[0], X1[1], X1[2], self._slack_after(pred, f1)
-
     def _stacked4(self, st) -> np.ndarray:
         """The state as one (4, m) array [u; v; a; scratch] (the array itself when the state was
         made by commit, else a new one)."""

@@ -102,11 +102,6 @@ class ReferenceModalCatenaryDynamics(ModalCatenaryDynamics):
         self._last = (x1, f1)
         return True
 
-    def _end_state(self, pred: Prediction, f1: np.ndarray):
-        _, Xf, _, _, Za, *_ = pred._parts
-        X1 = Xf + self.operator(pred.dt).cvec * (Za @ f1)
-        return X1[0], X1[1], X1[2], self._slack_after(pred, f1)
-
     def _base_solve(self, st, op, x0, x1, f0, loaded):
         """The slack-independent part of a step (cached for the active-set iterations): the
         predictors Hx = [u_hat; v_hat; 0], the free end state Xf = [u_free; v_free; a0] (all
