@@ -234,15 +234,17 @@ def banded_eigenmodes(K: sp.spmatrix, M: sp.spmatrix, omega2_max: float,
                     raise EigenError(f"LAPACK dgbtrf failed (info {info})")
                 # exactly singular: the shift is the eigenvalue to the last bit; step off it
                 shift = float(lam[i]) * (1.0 + 1e-13 * attempt) + 1e-300
-            x = x0[:, i - c0]
             prev = Phi[:, c0:i]
+            Mx = M @ x0[:, i - c0]
             for _ in range(INVERSE_ITERATIONS):
-                x = lapack.dgbtrs(lu, kd, kd, M @ x, piv, overwrite_b=1)[0]
+                x = lapack.dgbtrs(lu, kd, kd, Mx, piv, overwrite_b=1)[0]
                 Mx = M @ x
                 if i > c0:  # M-orthogonal to the cluster's modes before it
                     x -= prev @ (prev.T @ Mx)
                     Mx = M @ x
-                x /= math.sqrt(float(x @ Mx))
+                scale = 1.0 / math.sqrt(float(x @ Mx))
+                x *= scale
+                Mx *= scale  # M x of the scaled x: the next solve's right-hand side
             Phi[:, i] = x
         P = Phi[:, c0:c1]
         if c1 - c0 > 1:  # Rayleigh-Ritz among the cluster's modes

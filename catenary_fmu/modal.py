@@ -238,8 +238,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         if time.perf_counter() - t_start >= PROGRESS_EVERY_S:  # a long job: say what is next
             progress.info("catenary: %s modes in %.0f s; now the droppers' %d release shapes",
                           f"{omega2.size:,}", time.perf_counter() - t_start, self.k_d.size)
-        omega2, Phi = self._augment(omega2, Phi)
-        phi_rows = np.ascontiguousarray(Phi[rows])
+        omega2, phi_rows = self._augment(omega2, Phi, rows)
         if path is not None:
             try:
                 folder.mkdir(parents=True, exist_ok=True)
@@ -394,28 +393,37 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         self._at_cache[key] = out
         return out
 
-    def _augment(self, omega2, Phi):
+    def _augment(self, omega2, Phi, rows):
         """The modes plus the droppers' static release shapes (modal truncation augmentation):
         a slack dropper lets the contact wire move apart from the messenger, a local shape the
         taut modes below the cut-off cannot make (in them every dropper is a nearly rigid link).
         The static responses K^-1 b_d to each dropper's force pair, made M-orthogonal to the
         modes (then also K-orthogonal, the modes being exact), are diagonalised among
         themselves (Rayleigh-Ritz): D more coordinates that keep the system diagonal, and a
-        dropper's release is represented exactly in statics."""
+        dropper's release is represented exactly in statics. Returns the eigenvalues and the
+        rows `rows` of all the shapes, in ascending order (only those rows are made: the whole
+        (n, m + D) array's concatenation and reordering cost 0.7 s on the seed line)."""
         D = self.k_d.size
         if D == 0 or omega2.size >= self.free.size:
-            return omega2, Phi
+            return omega2, np.ascontiguousarray(Phi[rows])
         Psi = BandedCholesky(self.K).solve(np.asfortranarray(self.B.toarray()))
         Psi -= Phi @ (Phi.T @ (self.M @ Psi))
         Psi -= Phi @ (Phi.T @ (self.M @ Psi))  # twice: orthogonal to round-off
         Kp = Psi.T @ (self.K @ Psi)
         Mp = Psi.T @ (self.M @ Psi)
         w, X = scipy.linalg.eigh(0.5 * (Kp + Kp.T), 0.5 * (Mp + Mp.T))
-        V = Psi @ X
+        m = omega2.size
+        # the rows of the (n, m) F-ordered modes gathered column-wise, then one transposing
+        # copy (4x faster than Phi[rows] and a concatenation)
+        shapes = np.empty((m + D, rows.size))
+        np.take(Phi.T, rows, axis=1, out=shapes[:m])
+        shapes[m:] = (Psi[rows] @ X).T
+        phi_rows = np.ascontiguousarray(shapes.T)
         omega2 = np.concatenate([omega2, w])
-        Phi = np.concatenate([Phi, V], axis=1)
-        order = np.argsort(omega2)
-        return omega2[order], Phi[:, order]
+        order = np.argsort(omega2, kind="stable")
+        if np.array_equal(order, np.arange(order.size)):  # the rule: M-orthogonal to the modes,
+            return omega2, phi_rows  # the release shapes lie above them (Courant-Fischer)
+        return omega2[order], np.ascontiguousarray(phi_rows[:, order])
 
     # --- set-up --------------------------------------------------------------------------------
     @property
