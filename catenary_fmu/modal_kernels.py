@@ -1,17 +1,19 @@
-"""Compiled kernels of the modal catenary's step (modal.py): with numba installed (the `fast`
-extra: `pip install ocl-cosim[fast]`) the step runs as a few compiled kernels (position tables,
-free step, the droppers' float32 slack-test pass, the slack correction, the slack test, the
-commit with the steady arms' uplift) instead of numpy calls; the numpy step gives the same
-numbers to round-off (tests/test_modal_step.py runs both against the reference).
+"""Compiled kernels of the modal catenary's step (modal.py): with numba installed (a dependency
+of the package; the Python that hosts an FMU may lack it) the step runs as a few compiled
+kernels (position tables, free step, the droppers' float32 slack-test pass, the slack
+correction, the slack test, the commit with the steady arms' uplift) instead of numpy calls;
+the numpy step gives the same numbers to round-off (tests/test_modal_step.py runs both against
+the reference).
 
 When they are used (`enabled()`, read when a model is made): whenever numba is installed,
 unless OCL_COSIM_NUMBA is 0 (off, no, false). They cost ~0.4 s in each process at the first
 modal step (numba's import and typing context, the compiled code from the cache) and save a
 quarter to a third of a step: EN 50318 300 km/h through the FMUs, run.json's stepping 1.62 s
 with the numpy step, 1.25 s with them, the whole command 3.5 s either way; the seed study's
-72-run grid (modes cached, 2 workers) 66 s (docs/fast_catenary.md, "Cost"). Compiling them costs ~5-10 s once per machine and version of
-modal_numba.py: the kernels are imported from a copy of that file in the machine's cache,
-beside which numba keeps what it compiled (`_load_kernels`).
+72-run grid (modes cached, 2 workers) 61-66 s (docs/fast_catenary.md, "Cost"). Compiling them
+costs ~5 s once per machine and version of modal_numba.py: the kernels are imported from a copy
+of that file in the machine's cache, beside which numba keeps what it compiled
+(`_load_kernels`).
 
 The kernels reassociate sums (fastmath), so they differ from the numpy step by round-off only.
 """
