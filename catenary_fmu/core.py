@@ -8,7 +8,9 @@ or the in-process driver hands over): line, pre-sag, tensions, mesh and time-ste
 
 from __future__ import annotations
 
+import copy
 import math
+from collections import OrderedDict
 from dataclasses import dataclass, fields
 from typing import Any, Mapping
 
@@ -31,6 +33,8 @@ MODAL_CUTOFF_HZ = 120.0
 WINDOW_BEHIND_M = 60.0
 WINDOW_AHEAD_M = 60.0
 WINDOW_MID_M = 600.0
+# form-found lines kept per process (_form_found): a sweep worker's runs share a few lines
+FORM_FOUND_KEPT = 16
 
 
 class CatenaryConfigError(ValueError):
@@ -116,7 +120,7 @@ def create_catenary(config: Mapping[str, Any] | CatenaryConfig) -> CatenaryDynam
         line = _line(cfg)
     except LineDefinitionError as exc:
         raise CatenaryConfigError(str(exc)) from None
-    statics = form_find(line, MeshOptions(element_length_m=cfg.element_length_m, dim=2))
+    statics = _form_found(line, MeshOptions(element_length_m=cfg.element_length_m, dim=2))
     options = DynamicsOptions(time_step_s=cfg.time_step_s, rho_inf=cfg.rho_inf)
     if cfg.model == "modal":
         dyn = ModalCatenaryDynamics.from_statics(statics, options, cutoff_hz=cfg.modal_cutoff_hz)
@@ -147,6 +151,26 @@ def create_catenary(config: Mapping[str, Any] | CatenaryConfig) -> CatenaryDynam
                              "fe_dofs": dyn.n_fe_dofs, "mode_setup_s": dyn.setup_time_s,
                              "mode_source": dyn.mode_source}
     return dyn
+
+
+_FORM_FOUND: OrderedDict[tuple[str, str], Any] = OrderedDict()
+
+
+def _form_found(line, mesh: MeshOptions):
+    """form_find(line, mesh), kept for the process's later models of the same line (a sweep
+    worker runs several speeds of each line; form-finding is 0.14 s of a seed run's 1.3 s): a
+    copy of what was found (1 ms), so no model can change another's statics. Keyed by the
+    definitions' full repr (every field, floats to the last digit)."""
+    key = (repr(line), repr(mesh))
+    hit = _FORM_FOUND.get(key)
+    if hit is None:
+        hit = form_find(line, mesh)
+        _FORM_FOUND[key] = hit
+        while len(_FORM_FOUND) > FORM_FOUND_KEPT:
+            _FORM_FOUND.popitem(last=False)
+    else:
+        _FORM_FOUND.move_to_end(key)
+    return copy.deepcopy(hit)
 
 
 def _line(cfg: CatenaryConfig):

@@ -238,3 +238,23 @@ def test_the_step_is_the_reference_step_to_round_off(en50318):
     np.testing.assert_allclose(s_new.u, s_ref.u, rtol=0, atol=1e-12)
     np.testing.assert_allclose(s_new.a, s_ref.a, rtol=0, atol=1e-7 * np.abs(s_ref.a).max())
     np.testing.assert_allclose(up_new, up_ref, rtol=0, atol=1e-12)
+
+
+def test_a_process_keeps_form_found_lines_as_copies():
+    """create_catenary keeps a line's form-finding for the process's later models (a sweep
+    worker's runs): each model gets its own copy, equal to a fresh form-finding, so changing
+    one model's statics cannot reach another's."""
+    from catenary_fmu import core
+
+    config = {"line": "en50318-2002", "element_length_m": 2.0, "presag_per_mille": 0.3}
+    a = core.create_catenary(config)
+    b = core.create_catenary(config)
+    fresh = form_find(load_line("en50318-2002").with_presag(0.3),
+                      MeshOptions(element_length_m=2.0, dim=2))
+    assert a.setup.q is not b.setup.q and a.setup.structure is not b.setup.structure
+    np.testing.assert_array_equal(a.setup.q, fresh.q)
+    np.testing.assert_array_equal(b.setup.L0, fresh.L0)
+    a.setup.q[:] = 0.0
+    assert np.array_equal(core.create_catenary(config).setup.q, fresh.q)
+    other = core.create_catenary({**config, "presag_per_mille": 0.6})  # another line
+    assert not np.array_equal(other.setup.q, fresh.q)
