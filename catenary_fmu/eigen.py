@@ -35,6 +35,8 @@ from __future__ import annotations
 
 import ctypes
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import scipy.linalg
@@ -55,6 +57,8 @@ CLUSTER_GAP = 1e-3  # relative gap below which neighbouring modes iterate as one
 INVERSE_ITERATIONS = 2  # solves per mode (measured: 3 give the same residuals at EN 50318)
 RESIDUAL_TOL = 1e-12  # the backward error a mode must reach (mode_residuals; eps 1.1e-16)
 MAX_EXTRA_ROUNDS = 3  # further rounds of INVERSE_ITERATIONS for a mode that misses it
+THREADS_ENV = "OCL_COSIM_THREADS"  # threads of the banded solver's inverse iteration (threads())
+MAX_THREADS = 4
 NOT_HELD = ("the catenary has a mode of zero or negative stiffness: some part of it is not "
             "held")
 
@@ -122,7 +126,7 @@ def _banded_routines() -> dict | None:
                                                                   ctypes.c_char_p]
             P, C = ctypes.c_void_p, ctypes.c_char_p
             args = {"dpbstf": [C] + [P] * 5, "dsbgst": [C, C] + [P] * 11,
-                    "dsbtrd": [C, C] + [P] * 10}
+                    "dsbtrd": [C, C] + [P] * 10, "dgbtrf": [P] * 8, "dgbtrs": [C] + [P] * 10}
             found = {}
             for name, argtypes in args.items():
                 cap = capi[name]
@@ -134,6 +138,73 @@ def _banded_routines() -> dict | None:
         except (ImportError, AttributeError, KeyError, LookupError, TypeError, ValueError):
             _ROUTINES = {}
     return _ROUTINES or None
+
+
+def threads() -> int:
+    """How many threads the banded solver's inverse iteration uses: OCL_COSIM_THREADS if set,
+    else OPENBLAS_NUM_THREADS or OMP_NUM_THREADS if set (a process pinned to one core for
+    measurements stays on one), else the CPUs this process may use, at most MAX_THREADS. A
+    sweep's workers set it to 1 (they fill the cores). The modes are the same whatever the
+    count: each cluster of modes is computed from its own start vectors."""
+    for name in (THREADS_ENV, "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
+        value = os.environ.get(name, "").strip()
+        if value:
+            try:
+                return max(1, min(int(value), MAX_THREADS))
+            except ValueError:
+                if name == THREADS_ENV:
+                    raise EigenError(f"{THREADS_ENV}: expected a whole number of threads, got "
+                                     f"{value!r}") from None
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cpus = os.cpu_count() or 1
+    return max(1, min(cpus, MAX_THREADS))
+
+
+class _BandLU:
+    """K - lambda M's banded LU (dgbtrf) and its solves (dgbtrs) on buffers of its own: called
+    through ctypes, which lets other threads run meanwhile (scipy's wrappers hold the GIL);
+    scipy.linalg.lapack's wrappers where the pointers cannot be had."""
+
+    def __init__(self, KB: np.ndarray, MB: np.ndarray, kd: int):
+        self.KB, self.MB, self.kd, self.n = KB, MB, kd, KB.shape[1]
+        self.ab = np.zeros_like(KB, order="F")
+        self.piv = np.zeros(self.n, np.int32)
+        f = _banded_routines()
+        self._f = f if f and "dgbtrf" in f else None
+        self._lu = None
+        if self._f is not None:
+            c = ctypes.c_int
+            self._n, self._kd, self._ld = c(self.n), c(kd), c(KB.shape[0])
+            self._one, self._info = c(1), c(0)
+
+    def factor(self, shift: float) -> int:
+        """LU of K - shift M; LAPACK's info (0: done; > 0: exactly singular)."""
+        # K - shift M (dgbtrf's first kd rows: its workspace, zero in KB and MB) by numpy, not
+        # BLAS: a multithreaded BLAS's daxpy wakes its threads, which then spin on the cores
+        # the other modes' threads need
+        np.multiply(self.MB, -shift, out=self.ab)
+        self.ab += self.KB
+        if self._f is None:
+            self._lu, piv, info = lapack.dgbtrf(self.ab, self.kd, self.kd, overwrite_ab=1)
+            self._piv = piv
+            return int(info)
+        r, p = ctypes.byref, lambda a: a.ctypes.data_as(ctypes.c_void_p)
+        self._f["dgbtrf"](r(self._n), r(self._n), r(self._kd), r(self._kd), p(self.ab),
+                          r(self._ld), p(self.piv), r(self._info))
+        return self._info.value
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        """The factor's solve of b (a contiguous float64 vector, overwritten: the answer)."""
+        if self._f is None:
+            return lapack.dgbtrs(self._lu, self.kd, self.kd, b, self._piv, overwrite_b=1)[0]
+        r, p = ctypes.byref, lambda a: a.ctypes.data_as(ctypes.c_void_p)
+        self._f["dgbtrs"](b"N", r(self._n), r(self._kd), r(self._kd), r(self._one), p(self.ab),
+                          r(self._ld), p(self.piv), p(b), r(self._n), r(self._info))
+        if self._info.value:
+            raise EigenError(f"LAPACK dgbtrs failed (info {self._info.value})")
+        return b
 
 
 def upper_band(A: sp.spmatrix, kd: int | None = None) -> np.ndarray:
@@ -213,39 +284,42 @@ def banded_eigenmodes(K: sp.spmatrix, M: sp.spmatrix, omega2_max: float,
     if m == 0:
         return w, Phi
     KB, MB = _general_band(K, kd), _general_band(M, kd)
-    ab = np.zeros_like(KB, order="F")
-    ab_flat, mb_flat = ab.ravel(order="F"), MB.ravel(order="F")  # views: one BLAS axpy
     rng = np.random.default_rng(12345)  # the start vectors: the same modes every time
     gaps = np.diff(lam) / np.maximum(np.abs(lam[1:]), np.finfo(float).tiny)
     starts = np.concatenate([[0], np.flatnonzero(gaps > CLUSTER_GAP) + 1, [m]]).tolist()
     clusters = list(zip(starts[:-1], starts[1:]))
+    n_threads = min(threads(), len(clusters))
+    factors = [_BandLU(KB, MB, kd) for _ in range(n_threads)]  # one per thread: its buffers
+    free = list(factors)
 
     def iterate(c0: int, c1: int, x0: np.ndarray) -> None:
         """The modes c0..c1-1 (one cluster) from start vectors x0 (n, c1 - c0) into Phi, w."""
-        for i in range(c0, c1):
-            shift = float(lam[i])
-            for attempt in range(1, 4):
-                np.copyto(ab, KB)  # K - lambda M (dgbtrf's first kd rows: its workspace)
-                blas.daxpy(mb_flat, ab_flat, a=-shift)
-                lu, piv, info = lapack.dgbtrf(ab, kd, kd, overwrite_ab=1)
-                if info == 0:
-                    break
-                if info < 0:
-                    raise EigenError(f"LAPACK dgbtrf failed (info {info})")
-                # exactly singular: the shift is the eigenvalue to the last bit; step off it
-                shift = float(lam[i]) * (1.0 + 1e-13 * attempt) + 1e-300
-            prev = Phi[:, c0:i]
-            Mx = M @ x0[:, i - c0]
-            for _ in range(INVERSE_ITERATIONS):
-                x = lapack.dgbtrs(lu, kd, kd, Mx, piv, overwrite_b=1)[0]
-                Mx = M @ x
-                if i > c0:  # M-orthogonal to the cluster's modes before it
-                    x -= prev @ (prev.T @ Mx)
+        lu = free.pop()  # list.pop / append are atomic: one factor per running task
+        try:
+            for i in range(c0, c1):
+                shift = float(lam[i])
+                for attempt in range(1, 4):
+                    info = lu.factor(shift)
+                    if info == 0:
+                        break
+                    if info < 0:
+                        raise EigenError(f"LAPACK dgbtrf failed (info {info})")
+                    # exactly singular: the shift is the eigenvalue to the last bit; step off it
+                    shift = float(lam[i]) * (1.0 + 1e-13 * attempt) + 1e-300
+                prev = Phi[:, c0:i]
+                Mx = M @ x0[:, i - c0]
+                for _ in range(INVERSE_ITERATIONS):
+                    x = lu.solve(Mx)
                     Mx = M @ x
-                scale = 1.0 / math.sqrt(float(x @ Mx))
-                x *= scale
-                Mx *= scale  # M x of the scaled x: the next solve's right-hand side
-            Phi[:, i] = x
+                    if i > c0:  # M-orthogonal to the cluster's modes before it
+                        x -= prev @ (prev.T @ Mx)
+                        Mx = M @ x
+                    scale = 1.0 / math.sqrt(float(x @ Mx))
+                    x *= scale
+                    Mx *= scale  # M x of the scaled x: the next solve's right-hand side
+                Phi[:, i] = x
+        finally:
+            free.append(lu)
         P = Phi[:, c0:c1]
         if c1 - c0 > 1:  # Rayleigh-Ritz among the cluster's modes
             KP = K @ P
@@ -255,20 +329,41 @@ def banded_eigenmodes(K: sp.spmatrix, M: sp.spmatrix, omega2_max: float,
         else:
             w[c0] = float(P[:, 0] @ (K @ P[:, 0]))
 
-    for c0, c1 in clusters:
-        iterate(c0, c1, rng.standard_normal((n, c1 - c0)))
-        if report is not None:
-            report(float(lam[c1 - 1]), c1)
+    def run_all(todo, start) -> None:
+        """iterate() over the clusters `todo` in order, `start(c0, c1)` their start vectors
+        (drawn in order here, whatever the threads do: the same modes with any number), on
+        n_threads threads (each cluster writes only its own columns), reported in order."""
+        if n_threads == 1:
+            for c0, c1 in todo:
+                iterate(c0, c1, start(c0, c1))
+                if report is not None:
+                    report(float(lam[c1 - 1]), c1)
+            return
+        with ThreadPoolExecutor(n_threads, thread_name_prefix="ocl-modes") as pool:
+            pending = []
+            for c0, c1 in todo:
+                pending.append((c1, pool.submit(iterate, c0, c1, start(c0, c1))))
+                while len(pending) > 2 * n_threads:  # start vectors of a few clusters at a time
+                    done_c1, fut = pending.pop(0)
+                    fut.result()
+                    if report is not None:
+                        report(float(lam[done_c1 - 1]), done_c1)
+            for done_c1, fut in pending:
+                fut.result()
+                if report is not None:
+                    report(float(lam[done_c1 - 1]), done_c1)
+
+    run_all(clusters, lambda c0, c1: rng.standard_normal((n, c1 - c0)))
     for _ in range(MAX_EXTRA_ROUNDS):  # the modes that miss RESIDUAL_TOL iterate again
         bad = ~(mode_residuals(K, M, w, Phi) <= RESIDUAL_TOL)  # NaN: missed too
         if not bad.any():
             break
-        for c0, c1 in clusters:
-            if bad[c0:c1].any():
-                start = Phi[:, c0:c1].copy()
-                if not np.isfinite(start).all():
-                    start = rng.standard_normal(start.shape)
-                iterate(c0, c1, start)
+
+        def again(c0, c1):
+            start = Phi[:, c0:c1].copy()
+            return start if np.isfinite(start).all() else rng.standard_normal(start.shape)
+
+        run_all([(c0, c1) for c0, c1 in clusters if bad[c0:c1].any()], again)
     else:
         res = mode_residuals(K, M, w, Phi)
         if not (res <= RESIDUAL_TOL).all():

@@ -136,6 +136,35 @@ def test_the_banded_solver_is_chosen_for_the_line_and_the_sliced_one_otherwise(p
     assert chosen == ["banded_eigenmodes", "sliced_eigenmodes", "sliced_eigenmodes"]
 
 
+def test_the_banded_solvers_modes_do_not_depend_on_its_threads(pencil, monkeypatch):
+    """The inverse iteration runs on OCL_COSIM_THREADS threads (each cluster of modes from its
+    own start vectors): 1 and 3 threads give the same modes bit for bit, and scipy's LAPACK
+    wrappers (where the ctypes pointers cannot be had) the same modes to round-off."""
+    import catenary_fmu.eigen as eigen
+
+    K, M, top, ref = pencil
+    got = {}
+    for count in ("1", "3"):
+        monkeypatch.setenv("OCL_COSIM_THREADS", count)
+        assert eigen.threads() == int(count)
+        got[count] = eigenmodes(K, M, top, method="banded")
+    assert np.array_equal(got["1"][0], got["3"][0]) and np.array_equal(got["1"][1], got["3"][1])
+    _assert_modes(K, M, *got["3"], ref)
+    real = eigen._banded_routines()
+    monkeypatch.setattr(eigen, "_banded_routines",
+                        lambda: {k: v for k, v in real.items() if not k.startswith("dgbtr")})
+    lam, Phi = eigenmodes(K, M, top, method="banded")
+    np.testing.assert_allclose(lam, got["1"][0], rtol=1e-12)
+    signs = np.sign(np.sum(Phi * got["1"][1], axis=0))  # a mode's sign is arbitrary
+    np.testing.assert_allclose(Phi * signs, got["1"][1], atol=1e-9)
+    monkeypatch.setenv("OCL_COSIM_THREADS", "two")
+    with pytest.raises(EigenError, match="OCL_COSIM_THREADS: expected a whole number"):
+        eigen.threads()
+    monkeypatch.delenv("OCL_COSIM_THREADS")
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "1")  # pinned for a measurement: one thread
+    assert eigen.threads() == 1
+
+
 def test_the_banded_solver_separates_exactly_repeated_modes(pencil):
     """Two identical lines side by side, uncoupled: every eigenvalue twice (no gap at all
     inside each pair), which inverse iteration alone cannot tell apart; the cluster's

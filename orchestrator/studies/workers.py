@@ -81,8 +81,9 @@ _WORKER = {"event": None, "parent": None, "signalled": False, "busy": False}
 # Settings of a process that runs many runs, unless the environment has its own: the modal
 # catenary's compiled kernels (catenary FMU's OCL_COSIM_NUMBA; on wherever numba is installed
 # since they pay back their loading within one run, and kept explicit here: a worker's runs
-# are the ones they pay most for, docs/sweeps.md)
-MANY_RUNS_ENV = {"OCL_COSIM_NUMBA": "1"}
+# are the ones they pay most for, docs/sweeps.md) and a modal line's eigen-analysis on one
+# thread (OCL_COSIM_THREADS: the workers fill the cores)
+MANY_RUNS_ENV = {"OCL_COSIM_NUMBA": "1", "OCL_COSIM_THREADS": "1"}
 WATCH_INTERVAL_S = 0.5  # how often a worker looks whether the sweep's process is still there
 
 
