@@ -941,6 +941,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
             ea = np.asarray(e)
             same = ea[:, None] == ea[None, :]
             near = np.abs(x[:, None] - x[None, :]) <= tab.reach
+            near.setflags(write=False)  # read-only like _NEAR_1: one kernel signature for both
             R = RT[:, 0, :].T * same
             phiZa0 = RT[:, 1, :].T * same
             for p, q in zip(*np.nonzero(near & ~same)):  # near loads in different elements
@@ -952,6 +953,8 @@ class ModalCatenaryDynamics(CatenaryDynamics):
             static = sm[:, 0].copy()
         bt = sm[:, 9:9 + D].T
         pz = sm[:, 9 + D:9 + 2 * D]
+        if P > 1:  # C-contiguous as they are for one load: the kernels' one signature for both
+            bt, pz = np.ascontiguousarray(bt), np.ascontiguousarray(pz)
         if all_loaded:
             btZa0, pzl = bt, pz
         else:

@@ -258,9 +258,9 @@ def uplift(sup_Phi, u, rs, f):
 
 def warm() -> None:
     """Each kernel once on small arrays of the types modal.py passes (C-contiguous float64
-    arrays, int64 indices, a float32 B^T, read-only and writable bool masks): numba loads the
-    compiled code from its cache (or compiles it) now, while the model is set up, instead of
-    at the step where a kernel is first met (a first slack dropper, a first commit)."""
+    arrays, int64 indices, a float32 B^T, a read-only bool mask of near loads): numba loads
+    the compiled code from its cache (or compiles it) now, while the model is set up, instead
+    of at the step where a kernel is first met (a first slack dropper, a first commit)."""
     m, D, S, P, E, W = 8, 3, 2, 1, 3, 9 + 2 * 3
     f64 = np.zeros
     X4, PX, A4 = f64((4, m)), f64((3, m)), f64((3, 4))
@@ -272,11 +272,10 @@ def warm() -> None:
              np.zeros(P, np.int64), f64((P, 4)))
     idx = np.zeros(1, np.int64)
     near = np.ones((P, P), np.bool_)
-    for mask in (near, near.copy()):
-        mask.setflags(write=mask is not near)
-        slack_step(f64(1), f64((1, 1)), f64((1, 1)), f64((D, m)), idx, f64(3), X4, Xf,
-                   f64((1, 1)), f64((P, D)), f64((P, D)), f64((D, 1)), f64(D), f64((D, P)),
-                   f64((P, P)), mask, f64((P, P)), f64(P), wv, 0.0, 0.0)
+    near.setflags(write=False)  # modal.py's near-load masks are read-only (one signature)
+    slack_step(f64(1), f64((1, 1)), f64((1, 1)), f64((D, m)), idx, f64(3), X4, Xf,
+               f64((1, 1)), f64((P, D)), f64((P, D)), f64((D, 1)), f64(D), f64((D, P)),
+               f64((P, P)), near, f64((P, P)), f64(P), wv, 0.0, 0.0)
     slack_test(f64(D), f64((D, P)), f, f64(D), f64(D), f64(D), f64((D, m)), s1, f64(D),
                np.zeros(D, np.bool_), f64(0))
     commit_step(X4, Xf, phi, s1, f, f64((m, 0)), f64((0, 1 + P)), A4, X1, f64((S, m)),
