@@ -162,6 +162,26 @@ print(step.__module__, type(step).__name__)
 
 
 @pytest.mark.skipif(not modal_kernels.INSTALLED, reason="numba is not installed (the fast extra)")
+def test_the_kernels_compile_nothing_while_stepping(statics):
+    """A model's set-up warms every kernel (modal_numba.warm); steps with one load, two loads
+    apart and two loads in one element then need no further compiled signature (a new one is
+    compiled or loaded inside the stepping: a second each of two kernels once cost a
+    two-pantograph run ~1.5 s there)."""
+    fast, _ = _pair(statics, True)
+    fast.initialize(np.array([40.0]), np.array([120.0]))
+    count = {k: len(getattr(modal_kernels, k).signatures) for k in modal_kernels.KERNELS}
+    for x0 in ((40.0,), (40.0, 80.0), (40.0, 40.4)):
+        x = np.array(x0)
+        f = _forces(0, x.size)
+        fast.initialize(x, f)
+        for i in range(1, 61):
+            fast.step(1e-3, x, x + 83.3e-3, f, _forces(i, x.size))
+            x, f = x + 83.3e-3, _forces(i, x.size)
+    assert {k: len(getattr(modal_kernels, k).signatures) for k in modal_kernels.KERNELS} == count
+    assert fast.use_kernels
+
+
+@pytest.mark.skipif(not modal_kernels.INSTALLED, reason="numba is not installed (the fast extra)")
 @pytest.mark.parametrize("cache", ["folder", "off", "not-a-folder"])
 def test_compiled_kernels_load_from_the_machines_cache(tmp_path, cache):
     """The kernels are imported from a copy of modal_numba.py in the cache folder (so that
