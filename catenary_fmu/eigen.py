@@ -42,7 +42,7 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
-from scipy.linalg import blas, lapack
+from scipy.linalg import lapack
 
 
 class EigenError(RuntimeError):
