@@ -8,7 +8,11 @@ largest backward error of each (eigen.mode_residuals) and how far each banded mo
 the span of the sliced ones (1 - ||Phi_s^T M phi_b||).
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/eigensolver.py [--lines en50318-2002 seed-base]
-        [--cutoff-hz 120] [--repeat 1]
+        [--cutoff-hz 120] [--repeat 1] [--threads 1 2]
+
+--threads: the banded solver's inverse iteration on each number of threads (OCL_COSIM_THREADS;
+BLAS stays on one), its wall times and their ratio to the first count's, and whether the modes
+are the same bit for bit (they must be); the sliced solver is then skipped.
 
 The sliced solver takes ~15 min on benchmarks/lines/en50318-2002-40-spans.toml: name it only
 when that is what you want to measure (--banded-only skips the sliced one).
@@ -51,7 +55,11 @@ def main() -> None:
     ap.add_argument("--cutoff-hz", type=float, default=120.0)
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--banded-only", action="store_true")
+    ap.add_argument("--threads", type=int, nargs="+",
+                    help="the banded solver on these numbers of threads (no sliced solver)")
     args = ap.parse_args()
+    if args.threads and min(args.threads) < 1:
+        ap.error("--threads: expected whole numbers >= 1")
     from catenary_fmu.eigen import half_bandwidth, mode_residuals
 
     omega2_max = (2 * math.pi * args.cutoff_hz) ** 2
@@ -59,6 +67,18 @@ def main() -> None:
           f"{os.environ.get('OPENBLAS_NUM_THREADS')}, fastest of {args.repeat}")
     for line in args.lines:
         K, M = pencil(line)
+        if args.threads:
+            runs = []
+            for count in args.threads:
+                os.environ["OCL_COSIM_THREADS"] = str(count)
+                runs.append((count, *timed(K, M, omega2_max, "banded", args.repeat)))
+            c0, t0, l0, P0 = runs[0]
+            text = ", ".join(f"{c} thread{'s' * (c > 1)} {t:.2f} s ({t0 / t:.2f}x)"
+                             for c, t, _, _ in runs)
+            same = all(np.array_equal(l, l0) and np.array_equal(P, P0) for _, _, l, P in runs)
+            print(f"{line}: {K.shape[0]:,} DOFs, {l0.size:,} modes; banded {text}; the same "
+                  f"modes bit for bit: {'yes' if same else 'NO'}")
+            continue
         tb, lb, Pb = timed(K, M, omega2_max, "banded", args.repeat)
         rb = mode_residuals(K, M, lb, Pb).max()
         head = (f"{line}: {K.shape[0]:,} DOFs (half bandwidth {half_bandwidth(K, M)}), "
