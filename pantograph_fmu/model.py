@@ -291,9 +291,9 @@ class LumpedPantograph:
         self._chain_without_roof = _chain(params.stiffness_N_per_m[:-1] + (0.0,), self._n)
         self._operators: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self._plans: dict[float, _Plan] = {}
-        self._affine: dict[tuple[float, bool], np.ndarray] = {}  # `_affine_operator`
-        self._ramp_columns: dict[int, tuple] = {}  # `_end_height_moved`
-        self._last_affine = None  # (operator, output) of the last step, when it used one
+        # `_affine_operator`: (operator, its height-ramp column as floats) per (dt, contact)
+        self._affine: dict[tuple[float, bool], tuple[np.ndarray, list]] = {}
+        self._last_affine = None  # (ramp column, output) of the last step, when it used one
         self._force_key: tuple[float, float, float] | None = None  # (speed, preload, change)
         self._force_vector: tuple[float, ...] = ()
         self._uplift_change = 0.0
@@ -414,9 +414,10 @@ class LumpedPantograph:
             self._force_key = key
 
         contact = self._contact
-        op = self._affine.get((step_s, contact))
-        if op is None:
-            op = self._affine_operator(step_s, contact, plan)
+        affine = self._affine.get((step_s, contact))
+        if affine is None:
+            affine = self._affine_operator(step_s, contact, plan)
+        op = affine[0]
         n = self._n
         y = op.dot(np.array(self._u + self._v + self._a + (w0 - self._ref, w1 - w0)
                             + self._force_vector)).tolist()
@@ -424,7 +425,7 @@ class LumpedPantograph:
         if (min(ends) >= 0.0) if contact else (max(ends) < 0.0):  # no contact switch
             self._u, self._v, self._a = tuple(y[:n]), tuple(y[n:2 * n]), tuple(y[2 * n:3 * n])
             penetration = ends[-1]
-            self._last_affine = (op, y)  # step_against's correction of the end height
+            self._last_affine = (affine[1], y)  # step_against's correction of the end height
         else:  # the contact switches within the step: sub-step by sub-step
             self._last_affine = None
             self._u, self._v, self._a, contact, penetration = self._substeps(
@@ -500,14 +501,9 @@ class LumpedPantograph:
         last = self._last_affine
         if last is None or not self._contact:
             return False
-        op, y = last
+        ramp, y = last
         n = self._n
-        col = self._ramp_columns.get(id(op))
-        if col is None or col[0] is not op:
-            if len(self._ramp_columns) > 32:  # operators made again (their cache was cleared)
-                self._ramp_columns.clear()
-            col = self._ramp_columns[id(op)] = (op, op[:, 3 * n + 1].tolist())
-        y2 = [a + dw * b for a, b in zip(y, col[1])]
+        y2 = [a + dw * b for a, b in zip(y, ramp)]
         if min(y2[3 * n:]) < 0.0:  # the contact would open within the step
             return False
         p = self._ks * y2[-1]
@@ -515,7 +511,7 @@ class LumpedPantograph:
             return False
         self._u, self._v, self._a = tuple(y2[:n]), tuple(y2[n:2 * n]), tuple(y2[2 * n:3 * n])
         self._force, self._wire = p, w_end
-        self._last_affine = (op, y2)
+        self._last_affine = (ramp, y2)
         return True
 
     def _fields(self) -> tuple:
@@ -575,9 +571,10 @@ class LumpedPantograph:
         self._plans[dt] = plan
         return plan
 
-    def _affine_operator(self, dt: float, contact: bool, plan: _Plan) -> np.ndarray:
-        """The step of length dt with the contact set held, as one matrix: the sub-steps are
-        linear in z = (u, v, a, w0 - ref, w1 - w0, load), so [u, v, a at the end; the
+    def _affine_operator(self, dt: float, contact: bool, plan: _Plan) -> tuple[np.ndarray, list]:
+        """(A, A's height-ramp column as floats, `_end_height_moved`'s), cached per (dt,
+        contact). A is the step of length dt with the contact set held, as one matrix: the
+        sub-steps are linear in z = (u, v, a, w0 - ref, w1 - w0, load), so [u, v, a at the end; the
         penetration at each sub-step's end] = A z. Built by running the sub-step recursion of
         `_substeps_2` on the coefficient rows of z (the same formula, applied to the unit
         vectors). `step` uses it when every penetration agrees with the held contact set,
@@ -602,8 +599,8 @@ class LumpedPantograph:
         op = np.vstack([u, v, a, np.array(ends)])
         if len(self._affine) > 16:
             self._affine.clear()
-        self._affine[(dt, contact)] = op
-        return op
+        entry = self._affine[(dt, contact)] = (op, op[:, 3 * n + 1].tolist())
+        return entry
 
     def _operator(self, h: float) -> tuple[np.ndarray, np.ndarray]:
         """Inverse effective stiffness (free, in contact) of a Newmark sub-step of length h."""
