@@ -508,7 +508,6 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         zeros = np.zeros(m)
         self._state = CatenaryState(time=0.0, u=u, v=zeros.copy(), a=zeros.copy(), slack=slack,
                                     load_x=x.copy(), load_f=f.copy())
-        self._kernels_loaded()
         self._last = (x, f)
         self._base = None
         self._fbase = self._rs_last = self._t1 = None
@@ -756,10 +755,8 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         rows (BT32_SAFETY): the decisions of the float64 product."""
         bt_free, btZa, elong, corr = pred._parts[6:10]
         if self.use_kernels:
-            if elong.exact is None:
-                elong.exact = np.zeros(bt_free.size, bool)
             return modal_kernels.slack_test(bt_free, btZa, f1, self.k_d, self.N0, elong.bound,
-                                            self.BmT, elong.uf, elong.bt, elong.exact,
+                                            self.BmT, elong.uf, elong.bt, elong.exact_rows(),
                                             self._no_corr if corr is None else corr)
         e = _times(btZa, f1)
         e += bt_free
@@ -1087,15 +1084,20 @@ class _FreeElongations:
 
     def __init__(self, bt: np.ndarray, uf: np.ndarray, bound: np.ndarray):
         self.bt, self.uf, self.bound = bt, uf, bound
-        self.exact = None  # which rows are float64 already: made when a row first is
+        self.exact = None  # which rows are float64 already: made when first asked for
 
-    def make_exact(self, BmT: np.ndarray, idx: np.ndarray) -> None:
+    def exact_rows(self) -> np.ndarray:
+        """The flags of the rows made float64 already (the compiled slack test sets them)."""
         if self.exact is None:
             self.exact = np.zeros(self.bt.size, bool)
-        todo = idx[~self.exact[idx]]
+        return self.exact
+
+    def make_exact(self, BmT: np.ndarray, idx: np.ndarray) -> None:
+        exact = self.exact_rows()
+        todo = idx[~exact[idx]]
         if todo.size:
             self.bt[todo] = BmT[todo] @ self.uf
-            self.exact[todo] = True
+            exact[todo] = True
 
 
 @dataclass

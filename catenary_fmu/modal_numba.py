@@ -233,19 +233,12 @@ def commit_step(X4, Xf, phi, s1, f1, Zs, Cm, A4, X1, sup_Phi, rs, fl, up):
         for i in range(m):
             X1[2, i] += Zs[i, j] * z
     _newmark_end(X4, A4, X1)
-    for j in range(sup_Phi.shape[0]):
-        c = 0.0
-        for i in range(m):
-            c += sup_Phi[j, i] * X1[0, i]
-        for p in range(fl.size):
-            c += rs[j, p] * fl[p]
-        up[j] = c
+    _uplift_into(sup_Phi, X1[0], rs, fl, up)
 
 @_jit
-def uplift(sup_Phi, u, rs, f):
-    """The steady arms' uplift sup_Phi @ u + rs @ f."""
+def _uplift_into(sup_Phi, u, rs, f, out):
+    """out = sup_Phi @ u + rs @ f: the steady arms' uplift."""
     S, m = sup_Phi.shape
-    out = np.empty(S)
     for j in range(S):
         c = 0.0
         for i in range(m):
@@ -253,6 +246,12 @@ def uplift(sup_Phi, u, rs, f):
         for p in range(f.size):
             c += rs[j, p] * f[p]
         out[j] = c
+
+@_jit
+def uplift(sup_Phi, u, rs, f):
+    """The steady arms' uplift sup_Phi @ u + rs @ f."""
+    out = np.empty(sup_Phi.shape[0])
+    _uplift_into(sup_Phi, u, rs, f, out)
     return out
 
 
