@@ -510,7 +510,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
                                     load_x=x.copy(), load_f=f.copy())
         self._last = (x, f)
         self._base = None
-        self._fbase = self._rs_last = self._t1 = None
+        self._fbase = self._rs_last = self._t1 = self._one_free = self._one_phi = None
         self.prepare_step(self.options.time_step_s)
 
     def prepare_step(self, dt: float) -> None:
@@ -624,6 +624,12 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         self._no_corr = np.zeros(0)
         self._uplift_at = None  # (state, the steady arms' uplift there) made by a compiled commit
         self._el_row0 = None  # _step_tables
+        # _predict_one's: (state, inputs, the free step's arrays) of the last prediction, and
+        # (position bytes, mode shapes) of the last committed load (the next start load's)
+        self._one_free = self._one_phi = None
+        D = self.k_d.size
+        self._one_ops = (np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(0, np.int64),
+                         np.zeros((0, 0)), np.zeros((D, 0)))  # no slack dropper
 
     def predict(self, dt: float, x1, f0, x0=None, loaded=None) -> Prediction:
         """As `CatenaryDynamics.predict`."""
@@ -638,6 +644,8 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         if tab is None:
             tab = self._step_tables(dt)
         P = x1.size
+        if P == 1 and self.use_kernels and (loaded is None or loaded[0]):
+            return self._predict_one(st, tab, dt, x1, f0, x0)
         if loaded is None:
             loaded = self._all_loaded.get(P)
             if loaded is None:
@@ -697,6 +705,8 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         if st is not self._state:
             raise DynamicsError("commit() of a prediction made from another state")
         f1 = _vec(f1)
+        if type(pos) is _OneAt:
+            return self._commit_one(pred, f1, force)
         slack = self._slack_after(pred, f1)
         changed = slack.tobytes() != st.slack.tobytes()
         if not force and changed:
@@ -733,8 +743,44 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         self._buf = (u1, v1, a1, X1)
         self._t1 = None if t1 is None else (pos, f1.tobytes(), t1)  # next step's start loads
         self._rs_last = (pos.key, pos.rs)
+        self._one_phi = (pos.key, pos.phi)  # the next step's start load (_predict_one)
         self._last = (x1, f1)
         self._uplift_at = None if up is None else (self._state, up)
+        return True
+
+    def _commit_one(self, pred: Prediction, f1: np.ndarray, force: bool) -> bool:
+        """`commit` of a `_predict_one` prediction: its slack test and (unless that changes
+        the slack set) the end state with the steady arms' uplift in one kernel call
+        (commit_one: the numbers of slack_test and commit_step)."""
+        st, Xf, at, fix, tab, x1, bt_free, btZa, elong, corr = pred._parts
+        if fix is None:
+            Zs, Cm = self._no_zs, self._no_cm
+        else:
+            sl, Cm = fix
+            if sl.Zs is None:
+                sl.Zs = np.ascontiguousarray(tab.op.Z[:, sl.idx])
+            Zs = sl.Zs
+        X4 = self._stacked4(st)
+        X1 = np.empty_like(X4)
+        up = np.empty(self._sup_Phi.shape[0])
+        slack = np.empty(st.slack.size, bool)
+        if not modal_kernels.commit_one(
+                bt_free, btZa, f1, self.k_d, self.N0, elong.bound, self.BmT, elong.uf, elong.bt,
+                elong.exact_rows(), self._no_corr if corr is None else corr, st.slack, force,
+                X4, Xf, at.phi, tab.op.s_inv_1af, Zs, Cm, tab.A4, X1, self._sup_Phi, at.rs, up,
+                slack):
+            self._state = CatenaryState(time=st.time, u=st.u, v=st.v, a=st.a, slack=slack,
+                                        load_x=st.load_x, load_f=st.load_f)
+            return False
+        u1, v1, a1 = X1[0], X1[1], X1[2]
+        self._state = CatenaryState(time=st.time + pred.dt, u=u1, v=v1, a=a1, slack=slack,
+                                    load_x=x1, load_f=f1)
+        self._buf = (u1, v1, a1, X1)
+        self._t1 = None
+        self._rs_last = (at.key, at.rs)
+        self._one_phi = (at.key, at.phi)
+        self._last = (x1, f1)
+        self._uplift_at = (self._state, up)
         return True
 
     def refine(self, pred: Prediction, f1) -> bool:
@@ -828,6 +874,49 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         self._fbase = (st, key, out)
         return out
 
+    def _predict_one(self, st, tab, dt, x1, f0, x0) -> Prediction:
+        """`predict` of one loaded load with the kernels: one kernel call (predict_one: the
+        numbers of position, free_step, elongations and slack_step), the free step kept for the
+        active-set iterations' next prediction (another slack set, the same inputs)."""
+        key = (dt, x0.tobytes(), x1.tobytes(), f0.tobytes())
+        start = self.af != 0.0 and f0[0] != 0.0  # the start load's a_f S^-1 phi0^T f0
+        fb = self._one_free
+        if fb is not None and fb[1] == key and (fb[0] is st or (
+                fb[0].u is st.u and fb[0].v is st.v and fb[0].a is st.a)):
+            at, Xf, elong, wv, sm, k, coef = fb[2]
+            free, phi0 = False, at.phi
+        else:
+            k, c = self._hermite(float(x1[0]))
+            coef = np.array(c)
+            m, D = self.n_dofs, self.k_d.size
+            phi, rs = np.empty((1, m)), np.empty((self._Rs.shape[1], 1))
+            Xf, wv, sm = np.empty((3, m)), np.empty((1, 2)), np.empty((1, tab.small.shape[2]))
+            elong = _FreeElongations(np.empty(D), Xf[0], np.empty(D))
+            at = _OneAt(phi, rs, x1.tobytes())
+            free, phi0 = True, phi
+            if start:
+                last = self._one_phi
+                phi0 = (last[1] if last is not None and last[0] == key[1] else
+                        self._position(tab, x0, _LOADED_1).phi)
+            self._one_free = (st, key, (at, Xf, elong, wv, sm, k, coef))
+        sl = None if st.slack.tobytes() == self._no_slack else self._slack_set(tab, st.slack)
+        o = self._one_ops if sl is None else (sl.h0, sl.K1, sl.W, sl.idx, sl.W1, sl.bBtZs)
+        res = np.empty((4, 1))
+        btZa, Cm, corr, bt_free = modal_kernels.predict_one(
+            self._stacked4(st), tab.op.PX, tab.A4, f0, phi0, tab.op.s_inv_af,
+            1 if start else 0, self._P_cw,
+            self._el_cols, tab.small, self._Rs, k, coef, self.BmT32, self._bt32_starts,
+            self._bt32_bound, free, o[0], o[1], o[2], self.BmT, o[3], tab.cu, o[4], o[5],
+            tab.bdt2, tab.gdt, at.phi, sm, at.rs, Xf, wv, elong.bt, elong.bound, res)
+        w, v, G, H = res
+        if sl is None:
+            return Prediction(dt=dt, x1=x1, w_free=w, v_free=v, G=G.reshape(1, 1),
+                              H=H.reshape(1, 1),
+                              _parts=(st, Xf, at, None, tab, x1, elong.bt, btZa, elong, None))
+        return Prediction(dt=dt, x1=x1, w_free=w, v_free=v, G=G.reshape(1, 1),
+                          H=H.reshape(1, 1),
+                          _parts=(st, Xf, at, (sl, Cm), tab, x1, bt_free, btZa, elong, corr))
+
     def _free_elongations(self, uf: np.ndarray) -> "_FreeElongations":
         """The droppers' b^T u_free from the float32 copy of B^T, with its rounding bound in N
         per dropper (BT32_SAFETY)."""
@@ -895,19 +984,19 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         hit = tab.positions.get((key, lkey, self.use_kernels))
         if hit is not None:
             return hit
-        P, D = x.size, self.k_d.size
-        all_loaded = lkey == b"\x01" * P
-        rs = None
+        P = x.size
         if P == 1:
             k, c = self._hermite(float(x[0]))
-            e, coef = [k], np.array([c])
             if self.use_kernels:
                 phi, sm, rs = modal_kernels.position(self._P_cw, self._el_cols, tab.small,
-                                                     self._Rs, np.array(e), coef)
+                                                     self._Rs, np.array([k]), np.array([c]))
             else:
-                phi = coef @ self._element_rows(k)
-                sm = coef @ tab.small[k]
-        elif self.use_kernels:
+                coef = np.array([c])
+                phi, sm = coef @ self._element_rows(k), coef @ tab.small[k]
+                rs = self._rs_of([k], coef)
+            return self._one_position(tab, key, loaded, c, phi, sm, rs)
+        rs = None
+        if self.use_kernels:
             e, coef = self._locate_uncached(x)
             phi, sm, rs = modal_kernels.position(self._P_cw, self._el_cols, tab.small, self._Rs,
                                                  np.ascontiguousarray(e, np.int64),
@@ -921,44 +1010,54 @@ class ModalCatenaryDynamics(CatenaryDynamics):
             for p, k in enumerate(e):
                 np.dot(coef[p], self._element_rows(k), out=phi[p])
                 np.dot(coef[p], tab.small[k], out=sm[p])
-        phis = None if self.use_kernels else phi * tab.op.s_inv_1af
-        if P == 1:
-            # R = c R_e c and phi (1 - a_f) S^-1 phi^T from the R and T blocks
-            q, r0, r1, r2, r3, t0, t1, t2, t3 = sm[0, :9].tolist()
-            c0, c1, c2, c3 = c
-            R = (c0 * r0 + c1 * r1 + c2 * r2 + c3 * r3) if all_loaded else 0.0
-            t = (c0 * t0 + c1 * t1 + c2 * t2 + c3 * t3) if all_loaded else 0.0
-            Rl, phiZa0, G0, H0 = np.array([R, t, tab.bdt2 * t + R, tab.gdt * t]).reshape(4, 1, 1)
-            near = _NEAR_1
-            static = np.array([q])
-        else:
-            # sm[q, R or T block] @ c_p: R[p, q] = c_p R_e c_q and phi_p (1 - a_f) S^-1 phi_q
-            # for loads in one element (the residual flexibility is local: see _at)
-            RT = sm[:, 1:9].reshape(P, 2, 4) @ coef.T  # (q, 2, p)
-            ea = np.asarray(e)
-            same = ea[:, None] == ea[None, :]
-            near = np.abs(x[:, None] - x[None, :]) <= tab.reach
-            near.setflags(write=False)  # read-only like _NEAR_1: one kernel signature for both
-            R = RT[:, 0, :].T * same
-            phiZa0 = RT[:, 1, :].T * same
-            for p, q in zip(*np.nonzero(near & ~same)):  # near loads in different elements
-                phiZa0[p, q] = phi[p] @ (phi[q] * tab.op.s_inv_1af)
-            phiZa0 = phiZa0 * (near & loaded[None, :])
-            Rl = R * loaded
-            G0 = tab.bdt2 * phiZa0 + Rl
-            H0 = tab.gdt * phiZa0
-            static = sm[:, 0].copy()
+        # sm[q, R or T block] @ c_p: R[p, q] = c_p R_e c_q and phi_p (1 - a_f) S^-1 phi_q
+        # for loads in one element (the residual flexibility is local: see _at)
+        RT = sm[:, 1:9].reshape(P, 2, 4) @ coef.T  # (q, 2, p)
+        ea = np.asarray(e)
+        same = ea[:, None] == ea[None, :]
+        near = np.abs(x[:, None] - x[None, :]) <= tab.reach
+        near.setflags(write=False)  # read-only like _NEAR_1: one kernel signature for both
+        R = RT[:, 0, :].T * same
+        phiZa0 = RT[:, 1, :].T * same
+        for p, q in zip(*np.nonzero(near & ~same)):  # near loads in different elements
+            phiZa0[p, q] = phi[p] @ (phi[q] * tab.op.s_inv_1af)
+        phiZa0 = phiZa0 * (near & loaded[None, :])
+        Rl = R * loaded
+        return self._keep_position(
+            tab, key, loaded, phi, sm[:, 0].copy(), Rl, phiZa0, near, tab.bdt2 * phiZa0 + Rl,
+            tab.gdt * phiZa0, sm, self._rs_of(e, coef) if rs is None else rs)
+
+    def _one_position(self, tab, key, loaded, c, phi, sm, rs) -> "_Position":
+        """`_position` of one load with Hermite coefficients c, from its tables phi (1, m),
+        sm (1, W) and rs (S, 1)."""
+        # R = c R_e c and phi (1 - a_f) S^-1 phi^T from the R and T blocks
+        q, r0, r1, r2, r3, t0, t1, t2, t3 = sm[0, :9].tolist()
+        c0, c1, c2, c3 = c
+        R = t = 0.0
+        if loaded[0]:
+            R = c0 * r0 + c1 * r1 + c2 * r2 + c3 * r3
+            t = c0 * t0 + c1 * t1 + c2 * t2 + c3 * t3
+        Rl, phiZa0, G0, H0 = np.array([R, t, tab.bdt2 * t + R, tab.gdt * t]).reshape(4, 1, 1)
+        return self._keep_position(tab, key, loaded, phi, np.array([q]), Rl, phiZa0, _NEAR_1,
+                                   G0, H0, sm, rs)
+
+    def _keep_position(self, tab, key, loaded, phi, static, Rl, phiZa0, near, G0, H0, sm,
+                       rs) -> "_Position":
+        """The `_Position` of these tables, kept in the step tables' positions."""
+        D = self.k_d.size
+        lkey = loaded.tobytes()
+        all_loaded = lkey == b"\x01" * loaded.size
         bt = sm[:, 9:9 + D].T
         pz = sm[:, 9 + D:9 + 2 * D]
-        if P > 1:  # C-contiguous as they are for one load: the kernels' one signature for both
+        if loaded.size > 1:  # C-contiguous as for one load: the kernels' one signature for both
             bt, pz = np.ascontiguousarray(bt), np.ascontiguousarray(pz)
         if all_loaded:
             btZa0, pzl = bt, pz
         else:
             btZa0, pzl = bt * loaded, pz * loaded[:, None]
-        pos = _Position(phi, phis, static, Rl, phiZa0, near, G0, H0, btZa0, pz, pzl,
-                        self._rs_of(e, coef) if rs is None else rs, key, all_loaded,
-                        loaded.copy())
+        phis = None if self.use_kernels else phi * tab.op.s_inv_1af
+        pos = _Position(phi, phis, static, Rl, phiZa0, near, G0, H0, btZa0, pz, pzl, rs, key,
+                        all_loaded, loaded.copy())
         if len(tab.positions) > 8:
             tab.positions.clear()
         tab.positions[(key, lkey, self.use_kernels)] = pos
@@ -1013,6 +1112,8 @@ class ModalCatenaryDynamics(CatenaryDynamics):
 
 _NEAR_1 = np.ones((1, 1), bool)  # one load: near itself
 _NEAR_1.setflags(write=False)
+_LOADED_1 = np.ones(1, bool)  # one load that carries its force
+_LOADED_1.setflags(write=False)
 
 
 def _times(A: np.ndarray, f: np.ndarray) -> np.ndarray:
@@ -1073,6 +1174,18 @@ class _Position(NamedTuple):
     key: bytes  # the positions' bytes
     all_loaded: bool
     loaded: np.ndarray
+
+
+class _OneAt(NamedTuple):
+    """What a commit reads of one load's position made by `_predict_one` (a `_Position`'s
+    fields of the same names: one load that carries its end force)."""
+
+    phi: np.ndarray  # (1, m)
+    rs: np.ndarray  # (S, 1)
+    key: bytes
+    all_loaded: bool = True
+    phis: None = None
+    loaded: np.ndarray = _LOADED_1
 
 
 class _FreeElongations:

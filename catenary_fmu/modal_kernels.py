@@ -44,8 +44,8 @@ def enabled() -> bool:
     return INSTALLED and os.environ.get(SWITCH, "").strip().lower() not in ("0", "off", "no",
                                                                              "false")
 
-KERNELS = ("free_step", "elongations", "position", "slack_step", "slack_test", "commit_step",
-           "uplift")
+KERNELS = ("free_step", "elongations", "position", "predict_one", "slack_step", "slack_test",
+           "commit_step", "commit_one", "uplift")
 
 
 _LOADED: dict = {}  # "state": True once loaded, or why they could not be

@@ -46,6 +46,11 @@ def free_step(X4, PX, A4, f0, phi0, saf, n_start, phi, Xf, wv):
     X4[:3] = [u; v; a]: a0 = PX . [u; v; a] + a_f S^-1 phi0^T f0 (the first n_start loads'
     start forces); puts phi @ [u_free, v_free] in wv (P, 2). (The droppers' B^T u_free is
     modal.py's, from the float32 copy of B^T.)"""
+    _free_into(X4, PX, A4, f0, phi0, saf, n_start, phi, Xf, wv)
+
+@_jit
+def _free_into(X4, PX, A4, f0, phi0, saf, n_start, phi, Xf, wv):
+    """free_step's work."""
     m = X4.shape[1]
     P = phi.shape[0]
     for i in range(m):
@@ -69,25 +74,81 @@ def position(P_cw, el_cols, small, Rs, e, coef):
     row sm (P, W) = coef_p @ small[e_p] and the steady arms' residual uplift per unit load
     rs (S, P) = coef_p @ Rs[el_cols[e_p]] (modal.py, _position)."""
     P = e.size
+    phi = np.empty((P, P_cw.shape[1]))
+    sm = np.empty((P, small.shape[2]))
+    rs = np.empty((Rs.shape[1], P))
+    for p in range(P):
+        _position_into(P_cw, el_cols, small, Rs, e[p], coef[p], phi, sm, rs, p)
+    return phi, sm, rs
+
+@_jit
+def _position_into(P_cw, el_cols, small, Rs, k, coef, phi, sm, rs, p):
+    """position's work for load p in element k with coefficients coef (4,)."""
     m = P_cw.shape[1]
     W = small.shape[2]
     S = Rs.shape[1]
-    phi = np.empty((P, m))
-    sm = np.empty((P, W))
-    rs = np.empty((S, P))
-    for p in range(P):
-        k = e[p]
-        r0, r1, r2, r3 = el_cols[k, 0], el_cols[k, 1], el_cols[k, 2], el_cols[k, 3]
-        c0, c1, c2, c3 = coef[p, 0], coef[p, 1], coef[p, 2], coef[p, 3]
-        for i in range(m):
-            phi[p, i] = (c0 * P_cw[r0, i] + c1 * P_cw[r1, i] + c2 * P_cw[r2, i]
-                         + c3 * P_cw[r3, i])
-        for j in range(W):
-            sm[p, j] = (c0 * small[k, 0, j] + c1 * small[k, 1, j] + c2 * small[k, 2, j]
-                        + c3 * small[k, 3, j])
-        for j in range(S):
-            rs[j, p] = c0 * Rs[r0, j] + c1 * Rs[r1, j] + c2 * Rs[r2, j] + c3 * Rs[r3, j]
-    return phi, sm, rs
+    r0, r1, r2, r3 = el_cols[k, 0], el_cols[k, 1], el_cols[k, 2], el_cols[k, 3]
+    c0, c1, c2, c3 = coef[0], coef[1], coef[2], coef[3]
+    for i in range(m):
+        phi[p, i] = (c0 * P_cw[r0, i] + c1 * P_cw[r1, i] + c2 * P_cw[r2, i]
+                     + c3 * P_cw[r3, i])
+    for j in range(W):
+        sm[p, j] = (c0 * small[k, 0, j] + c1 * small[k, 1, j] + c2 * small[k, 2, j]
+                    + c3 * small[k, 3, j])
+    for j in range(S):
+        rs[j, p] = c0 * Rs[r0, j] + c1 * Rs[r1, j] + c2 * Rs[r2, j] + c3 * Rs[r3, j]
+
+@_jit
+def predict_one(X4, PX, A4, f0, phi0, saf, n_start, P_cw, el_cols, small, Rs, k, coef, B32,
+                starts, bnd, free, h0, K1, W, BmT, idx, cu, W1, bBtZs, bdt2, gdt, phi, sm, rs,
+                Xf, wv, bt, bound, res):
+    """One load's prediction in one call (modal.py, _predict_one), the operations of the
+    kernels position, free_step, elongations and slack_step in turn: with `free`, the load's
+    tables at element k with Hermite coefficients coef (phi (1, m), sm (1, W), rs (S, 1)), the
+    free step (Xf, wv) and the droppers' free elongations with their rounding bound (bt, bound);
+    without, those of the last call (the same free step, another slack set). res (4,):
+    w_free, v_free, G, H. Returns (btZa (D, 1), Cm, corr, bt + corr): the slack droppers' (idx)
+    correction (slack_step's), or for none btZa0 (a copy), Cm (0, 2), corr and the sum empty."""
+    if free:
+        _position_into(P_cw, el_cols, small, Rs, k, coef, phi, sm, rs, 0)
+        _free_into(X4, PX, A4, f0, phi0, saf, n_start, phi, Xf, wv)
+        _elongations_into(B32, Xf[0], starts, bnd, bt, bound)
+    D = bt.size
+    q, R, t = _one_load(sm, coef)
+    btZa0 = np.empty((D, 1))
+    for d in range(D):
+        btZa0[d, 0] = sm[0, 9 + d]
+    if idx.size == 0:
+        res[0], res[1] = q + wv[0, 0], wv[0, 1]
+        res[2], res[3] = _one_compliance(R, t, bdt2, gdt)
+        return btZa0, np.empty((0, 2)), np.empty(0), np.empty(0)
+    pz = np.empty((1, D))
+    for d in range(D):
+        pz[0, d] = sm[0, 9 + D + d]
+    near = np.ones((1, 1), np.bool_)
+    w_free, v_free, G, H, corr, btZa, Cm = slack_step(
+        h0, K1, W, BmT, idx, cu, X4, Xf, W1, pz, pz, bBtZs, bt, btZa0, np.full((1, 1), t),
+        near, np.full((1, 1), R), np.full(1, q), wv, bdt2, gdt)
+    res[0], res[1], res[2], res[3] = w_free[0], v_free[0], G[0, 0], H[0, 0]
+    return btZa, Cm, corr, bt + corr
+
+_exact = numba.njit(cache=True, nogil=True)  # no fastmath: the Python floats' operations
+
+
+@_exact
+def _one_load(sm, coef):
+    """(q, R, t) of one load from its table row sm (1, W): its static height, c R_e c and
+    phi (1 - a_f) S^-1 phi^T, the products and sums of modal.py's _one_position in its order."""
+    c0, c1, c2, c3 = coef[0], coef[1], coef[2], coef[3]
+    R = c0 * sm[0, 1] + c1 * sm[0, 2] + c2 * sm[0, 3] + c3 * sm[0, 4]
+    t = c0 * sm[0, 5] + c1 * sm[0, 6] + c2 * sm[0, 7] + c3 * sm[0, 8]
+    return sm[0, 0], R, t
+
+
+@_exact
+def _one_compliance(R, t, bdt2, gdt):
+    """(G, H) = (beta dt^2 t + R, gamma dt t), as modal.py's _one_position."""
+    return bdt2 * t + R, gdt * t
 
 @_jit
 def slack_step(h0, K1, W, BmT, idx, cu, X4, Xf, W1, pz, pzl, bBtZs, bt_taut, btZa0,
@@ -160,11 +221,21 @@ def elongations(B32, uf, starts, bnd):
     """(bt, bound): the droppers' b^T u_free from the float32 copy of B^T (float32 products
     and sums, in any order: the rounding bound holds for every order) and the bound of that
     rounding per dropper, bnd @ (||u_k|| per block of modes starting at `starts`)."""
+    bt = np.empty(B32.shape[0])
+    bound = np.empty(B32.shape[0])
+    _elongations_into(B32, uf, starts, bnd, bt, bound)
+    return bt, bound
+
+@_jit
+def _elongations_into(B32, uf, starts, bnd, bt, bound):
+    """elongations' work, into bt and bound."""
     D, m = B32.shape
     u32 = np.empty(m, np.float32)
     for i in range(m):
         u32[i] = uf[i]
-    bt = np.dot(B32, u32).astype(np.float64)  # BLAS sgemv, as the numpy step's product
+    b32 = np.dot(B32, u32)  # BLAS sgemv, as the numpy step's product
+    for d in range(D):
+        bt[d] = b32[d]
     nb = starts.size
     norms = np.empty(nb)
     for k in range(nb):
@@ -173,13 +244,11 @@ def elongations(B32, uf, starts, bnd):
         for i in range(starts[k], stop):
             c += uf[i] * uf[i]
         norms[k] = math.sqrt(c)
-    bound = np.empty(D)
     for d in range(D):
         c = 0.0
         for k in range(nb):
             c += bnd[d, k] * norms[k]
         bound[d] = c
-    return bt, bound
 
 @_jit
 def slack_test(bt_free, btZa, f1, k_d, N0, bound, BmT, uf, bt_el, exact, corr):
@@ -187,10 +256,16 @@ def slack_test(bt_free, btZa, f1, k_d, N0, bound, BmT, uf, bt_el, exact, corr):
     a dropper within `bound` of zero is decided with its float64 row b_d^T u_free (made once
     into bt_el, marked in `exact`; bt_free[d] = bt_el[d] + corr[d] where the prediction has a
     slack correction corr, of size 0 where bt_free is bt_el itself)."""
+    slack = np.empty(bt_free.size, np.bool_)
+    _slack_test_into(bt_free, btZa, f1, k_d, N0, bound, BmT, uf, bt_el, exact, corr, slack)
+    return slack
+
+@_jit
+def _slack_test_into(bt_free, btZa, f1, k_d, N0, bound, BmT, uf, bt_el, exact, corr, slack):
+    """slack_test's work, into slack."""
     D = bt_free.size
     P = f1.size
     m = uf.size
-    slack = np.empty(D, np.bool_)
     for d in range(D):
         e = 0.0
         for q in range(P):
@@ -210,7 +285,6 @@ def slack_test(bt_free, btZa, f1, k_d, N0, bound, BmT, uf, bt_el, exact, corr):
                 e += btZa[d, q] * f1[q]
             e = (e + bt_free[d]) * k_d[d] + N0[d]
         slack[d] = e < 0.0
-    return slack
 
 @_jit
 def commit_step(X4, Xf, phi, s1, f1, Zs, Cm, A4, X1, sup_Phi, rs, fl, up):
@@ -234,6 +308,21 @@ def commit_step(X4, Xf, phi, s1, f1, Zs, Cm, A4, X1, sup_Phi, rs, fl, up):
             X1[2, i] += Zs[i, j] * z
     _newmark_end(X4, A4, X1)
     _uplift_into(sup_Phi, X1[0], rs, fl, up)
+
+@_jit
+def commit_one(bt_free, btZa, f1, k_d, N0, bound, BmT, uf, bt_el, exact, corr, slack0, force,
+               X4, Xf, phi, s1, Zs, Cm, A4, X1, sup_Phi, rs, up, slack):
+    """A commit in one call (modal.py, commit of a `_predict_one` prediction): the slack test
+    of end forces f1 into slack (slack_test's), and unless that changes the slack set slack0
+    (or with `force`) the end state and the steady arms' uplift (commit_step's, every load
+    carrying its end force). Returns whether it committed."""
+    _slack_test_into(bt_free, btZa, f1, k_d, N0, bound, BmT, uf, bt_el, exact, corr, slack)
+    if not force:
+        for d in range(slack.size):
+            if slack[d] != slack0[d]:
+                return False
+    commit_step(X4, Xf, phi, s1, f1, Zs, Cm, A4, X1, sup_Phi, rs, f1, up)
+    return True
 
 @_jit
 def _uplift_into(sup_Phi, u, rs, f, out):
@@ -277,6 +366,17 @@ def warm() -> None:
                f64((P, P)), near, f64((P, P)), f64(P), wv, 0.0, 0.0)
     slack_test(f64(D), f64((D, P)), f, f64(D), f64(D), f64(D), f64((D, m)), s1, f64(D),
                np.zeros(D, np.bool_), f64(0))
+    for sl in (np.zeros(0, np.int64), idx):
+        s = sl.size
+        predict_one(X4, PX, A4, f, phi, s1, 1, f64((m, m)), np.zeros((E, 4), np.int64),
+                    f64((E, 4, W)), f64((m, S)), 0, f64(4), np.zeros((D, m), np.float32),
+                    np.zeros(2, np.int64), f64((D, 2)), True, f64(s), f64((s, s)),
+                    f64((s, s)), f64((D, m)), sl, f64(3), f64((s, s)), f64((D, s)), 0.0, 0.0,
+                    phi, f64((1, W)), f64((S, 1)), Xf, wv, f64(D), f64(D), f64(4))
     commit_step(X4, Xf, phi, s1, f, f64((m, 0)), f64((0, 1 + P)), A4, X1, f64((S, m)),
                 f64((S, P)), f, f64(S))
     uplift(f64((S, m)), s1, f64((S, P)), f)
+    commit_one(f64(D), f64((D, P)), f, f64(D), f64(D), f64(D), f64((D, m)), s1, f64(D),
+               np.zeros(D, np.bool_), f64(0), np.zeros(D, np.bool_), False, X4, Xf, phi, s1,
+               f64((m, 0)), f64((0, 1 + P)), A4, X1, f64((S, m)), f64((S, P)), f64(S),
+               np.zeros(D, np.bool_))
