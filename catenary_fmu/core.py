@@ -228,6 +228,8 @@ class CatenaryStepper:
     def do_step(self, dt: float, x, speed, f, f_rate) -> None:
         n = self.n
         x, speed, f, f_rate = (_slots(x, n), _slots(speed, n), _slots(f, n), _slots(f_rate, n))
+        if n == 1 and self._all_active:
+            return self._do_step_one(dt, x, speed, f, f_rate)
         x1 = self._clamp(x + speed * dt, fresh=True)
         f1 = f + f_rate * dt
         new = None if self._all_active else ~self._active & ((f != 0.0) | (f1 != 0.0))
@@ -251,6 +253,36 @@ class CatenaryStepper:
                 x1 = pred.x1
             else:
                 self.dyn.step(dt, x, x1, f, f1)  # a dropper changed state: solve it exactly
+        else:
+            self.dyn.step(dt, x, x1, f, f1)
+        self._x, self._speed, self._f, self._rate = x1, speed, f1, f_rate
+        self._outputs(heights)
+
+    def _do_step_one(self, dt: float, x, speed, f, f_rate) -> None:
+        """`do_step` of one slot that carries force: the same operations on floats (numpy's
+        elementwise float64 arithmetic is Python's), a microsecond each instead of a numpy
+        call's several."""
+        x0, f0 = x.item(), f.item()
+        x1v = x0 + speed.item() * dt
+        f1 = np.array([f0 + f_rate.item() * dt])
+        lo, hi = self._line_ends
+        if lo <= x1v <= hi:
+            x1 = np.array([x1v])
+        else:
+            x1 = self._clamp(np.array([x1v]))
+            x1v = x1.item()
+        heights = None
+        p = self._pred_key
+        if (p is not None and abs(dt - p[0]) <= 1e-12 * dt and abs(x0 - p[1][0]) <= 1e-9
+                and abs(x1v - p[1][1]) <= 1e-9 and abs(f0 - p[1][2]) <= 1e-9):  # `_matches`
+            pred = self._pred
+            if self.dyn.commit(pred, f1):
+                f1v = f1.item()
+                heights = (np.array([pred.w_free.item() + pred.G.item() * f1v]),
+                           np.array([pred.v_free.item() + pred.H.item() * f1v]))
+                x1 = pred.x1  # the committed step's end positions (as in do_step)
+            else:
+                self.dyn.step(dt, x, x1, f, f1)
         else:
             self.dyn.step(dt, x, x1, f, f1)
         self._x, self._speed, self._f, self._rate = x1, speed, f1, f_rate
@@ -286,10 +318,17 @@ class CatenaryStepper:
     def _predict(self) -> None:
         d = self.dyn
         h = self.prediction_step
-        x1 = self._clamp(self._x + self._speed * h, fresh=True)
-        # predict with the droppers' states that the likely end forces (the force extrapolated
-        # with its last rate) will leave, so that a master's step seldom changes them
-        f_likely = self._f + self._rate * h
+        if self.n == 1:  # as below, on floats (see _do_step_one)
+            x1v = self._x.item() + self._speed.item() * h
+            lo, hi = self._line_ends
+            x1 = np.array([x1v]) if lo <= x1v <= hi else self._clamp(np.array([x1v]))
+            f_likely = np.array([self._f.item() + self._rate.item() * h])
+        else:
+            x1 = self._clamp(self._x + self._speed * h, fresh=True)
+            # predict with the droppers' states that the likely end forces (the force
+            # extrapolated with its last rate) will leave, so that a master's step seldom
+            # changes them
+            f_likely = self._f + self._rate * h
         tries = d.options.max_active_set_iterations
         for k in range(tries):
             self._pred = d.predict(h, x1, self._f, self._x, loaded=self._active)

@@ -132,13 +132,14 @@ def predict_one(X4, PX, A4, f0, phi0, saf, n_start, P_cw, el_cols, small, Rs, k,
     res[0], res[1], res[2], res[3] = w_free[0], v_free[0], G[0, 0], H[0, 0]
     return btZa, Cm, corr, bt + corr
 
-_exact = numba.njit(cache=True, nogil=True)  # no fastmath: the Python floats' operations
+_exact = numba.njit(cache=True, nogil=True)  # no reassociation (LLVM still fuses a * b + c)
 
 
 @_exact
 def _one_load(sm, coef):
     """(q, R, t) of one load from its table row sm (1, W): its static height, c R_e c and
-    phi (1 - a_f) S^-1 phi^T, the products and sums of modal.py's _one_position in its order."""
+    phi (1 - a_f) S^-1 phi^T, the products and sums of modal.py's _one_position in its order
+    (to round-off: the compiled code fuses multiply-adds)."""
     c0, c1, c2, c3 = coef[0], coef[1], coef[2], coef[3]
     R = c0 * sm[0, 1] + c1 * sm[0, 2] + c2 * sm[0, 3] + c3 * sm[0, 4]
     t = c0 * sm[0, 5] + c1 * sm[0, 6] + c2 * sm[0, 7] + c3 * sm[0, 8]
