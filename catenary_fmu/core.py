@@ -208,6 +208,7 @@ class CatenaryStepper:
             raise CatenaryConfigError(f"n_slots: expected at least 1, got {n_slots!r}")
         self.dyn = dynamics
         self.n = n_slots
+        self._one = n_slots == 1  # one slot: its step and prediction on floats (_do_step_one)
         self.prediction_step = dynamics.options.time_step_s
         self._line_ends = (float(dynamics.setup.node_x[0]), float(dynamics.setup.node_x[-1]))
         self._pred = None
@@ -228,7 +229,7 @@ class CatenaryStepper:
     def do_step(self, dt: float, x, speed, f, f_rate) -> None:
         n = self.n
         x, speed, f, f_rate = (_slots(x, n), _slots(speed, n), _slots(f, n), _slots(f_rate, n))
-        if n == 1 and self._all_active:
+        if self._one and self._all_active:
             return self._do_step_one(dt, x, speed, f, f_rate)
         x1 = self._clamp(x + speed * dt, fresh=True)
         f1 = f + f_rate * dt
@@ -318,7 +319,7 @@ class CatenaryStepper:
     def _predict(self) -> None:
         d = self.dyn
         h = self.prediction_step
-        if self.n == 1:  # as below, on floats (see _do_step_one)
+        if self._one:  # as below, on floats (see _do_step_one)
             x1v = self._x.item() + self._speed.item() * h
             lo, hi = self._line_ends
             x1 = np.array([x1v]) if lo <= x1v <= hi else self._clamp(np.array([x1v]))

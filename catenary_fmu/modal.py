@@ -607,7 +607,12 @@ class ModalCatenaryDynamics(CatenaryDynamics):
     # flexibility, unit-load responses of the droppers); the slack droppers' Woodbury
     # correction is worked out among the slack droppers (s x s) and applied to the state once,
     # at the commit. The algorithm is the one before (modal_reference.py;
-    # tests/test_modal_step.py: the same numbers to round-off).
+    # tests/test_modal_step.py: the same numbers to round-off). One load that carries its
+    # force (a pantograph, every driver's one-pantograph run) takes one kernel call per
+    # prediction and one per commit (_predict_one, _commit_one: predict_one and commit_one run
+    # the same jitted helpers in turn): the Python between separate kernels, and the
+    # `_Position` of each new position, cost more than the kernels' own work once the other
+    # layers of a coupled step have evicted the caches (docs/fast_catenary.md, "Session 12").
 
     def _reset_step_caches(self) -> None:
         self._tables: dict[float, _StepTables] = {}  # per step length (_step_tables)

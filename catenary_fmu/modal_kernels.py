@@ -1,9 +1,10 @@
 """Compiled kernels of the modal catenary's step (modal.py): with numba installed (a dependency
 of the package; the Python that hosts an FMU may lack it) the step runs as a few compiled
 kernels (position tables, free step, the droppers' float32 slack-test pass, the slack
-correction, the slack test, the commit with the steady arms' uplift) instead of numpy calls;
-the numpy step gives the same numbers to round-off (tests/test_modal_step.py runs both against
-the reference).
+correction, the slack test, the commit with the steady arms' uplift; for one load the first
+four as one call, predict_one, and the last two as another, commit_one) instead of numpy
+calls; the numpy step gives the same numbers to round-off (tests/test_modal_step.py runs both
+against the reference).
 
 When they are used (`enabled()`, read when a model is made): whenever numba is installed,
 unless OCL_COSIM_NUMBA is 0 (off, no, false). They cost ~0.4 s in each process at the first

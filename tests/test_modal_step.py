@@ -148,6 +148,113 @@ def test_predictions_and_roll_back_give_the_reference_numbers(statics, kernels):
     _exercised(record)
 
 
+def test_one_slot_steps_on_floats_as_on_arrays(statics):
+    """A one-slot stepper's step and prediction on floats (CatenaryStepper._do_step_one) give
+    the array path's numbers to the bit: the same IEEE operations, through slackening
+    droppers, a force rate, a roll-back and a position off the line's end (clamped)."""
+    steppers = []
+    for floats in (True, False):
+        dyn = ModalCatenaryDynamics.from_statics(statics, DynamicsOptions())
+        s = CatenaryStepper(dyn, 1)
+        s._one = floats
+        s.initialize([40.0], [150.0], [83.3])
+        steppers.append(s)
+    saved = None
+    for i in range(1, 261):
+        f = np.array([150.0 + 140.0 * np.sin(0.05 * i)])
+        rate = np.array([140.0 * 0.05 * np.cos(0.05 * i) / 1e-3])
+        outs = []
+        for s in steppers:
+            w_free, G = s.prediction()
+            outs.append((w_free.copy(), G.copy()))
+            # once a step that ends off the line (its end clamped to the line's end)
+            x = s._x if i != 130 else np.array([s._line_ends[1] - 0.01])
+            s.do_step(1e-3, x, np.array([83.3]), f, rate)
+            outs.append((s.wire_height.copy(), s.wire_velocity.copy(), s.support_uplift()))
+        for a, b in zip(outs[:len(outs) // 2], outs[len(outs) // 2:]):
+            for u, v in zip(a, b):
+                np.testing.assert_array_equal(u, v)
+        if i == 100:
+            saved = [s.get_state() for s in steppers]
+        if i == 120:
+            for s, state in zip(steppers, saved):
+                s.set_state(state)
+
+
+@pytest.mark.skipif(not modal_kernels.INSTALLED, reason="numba is not installed (the fast extra)")
+def test_one_loads_kernels_are_the_separate_kernels(statics):
+    """predict_one and commit_one (one load's prediction and commit in one call each) give the
+    numbers of the separate kernels they fuse (position, free_step, elongations, slack_step;
+    slack_test, commit_step) to the bit, taut and with slack droppers."""
+    dyn = ModalCatenaryDynamics.from_statics(statics, DynamicsOptions())
+    dyn.use_kernels = True
+    dt, x, f = 1e-3, np.array([40.0]), np.array([150.0])
+    dyn.initialize(x, f)
+    seen = set()
+    for i in range(1, 201):
+        x1, f1 = x + 83.3 * dt, _forces(i, 1)
+        st, tab = dyn._state, dyn._tables[dt]
+        pred = dyn.predict(dt, x1, f, x)
+        one = pred._parts[2]
+        # the separate kernels on the same inputs
+        k, c = dyn._hermite(float(x1[0]))
+        phi, sm, rs = modal_kernels.position(dyn._P_cw, dyn._el_cols, tab.small, dyn._Rs,
+                                             np.array([k]), np.array([c]))
+        np.testing.assert_array_equal(one.phi, phi)
+        np.testing.assert_array_equal(one.rs, rs)
+        X4 = dyn._stacked4(st)
+        k0, c0 = dyn._hermite(float(x[0]))
+        phi0 = modal_kernels.position(dyn._P_cw, dyn._el_cols, tab.small, dyn._Rs,
+                                      np.array([k0]), np.array([c0]))[0]
+        Xf, wv = np.empty((3, dyn.n_dofs)), np.empty((1, 2))
+        modal_kernels.free_step(X4, tab.op.PX, tab.A4, f, phi0, tab.op.s_inv_af, 1, phi, Xf,
+                                wv)
+        np.testing.assert_array_equal(pred._parts[1], Xf)
+        bt, bound = modal_kernels.elongations(dyn.BmT32, Xf[0], dyn._bt32_starts,
+                                              dyn._bt32_bound)
+        np.testing.assert_array_equal(pred._parts[8].bound, bound)
+        slack = st.slack.any()
+        seen.add(bool(slack))
+        if slack:
+            sl = dyn._slack_set(tab, st.slack)
+            pos = dyn._one_position(tab, x1.tobytes(), np.ones(1, bool), c, phi, sm, rs)
+            w_free, v_free, G, H, corr, btZa, Cm = modal_kernels.slack_step(
+                sl.h0, sl.K1, sl.W, dyn.BmT, sl.idx, tab.cu, X4, Xf, sl.W1, pos.pz, pos.pzl,
+                sl.bBtZs, bt, pos.btZa0, pos.phiZa0, pos.near, pos.Rl, pos.static, wv,
+                tab.bdt2, tab.gdt)
+            np.testing.assert_array_equal(pred._parts[9], corr)
+            np.testing.assert_array_equal(pred._parts[7], btZa)
+            np.testing.assert_array_equal(pred._parts[3][1], Cm)
+            np.testing.assert_array_equal(pred.w_free, w_free)
+            np.testing.assert_array_equal(pred.v_free, v_free)
+        else:
+            np.testing.assert_array_equal(pred.w_free, sm[:, 0] + wv[:, 0])
+            np.testing.assert_array_equal(pred.v_free, wv[:, 1])
+        # the commit: slack_test + commit_step on copies of what commit_one reads
+        bt_free, btZa, elong, corr = (a.copy() if isinstance(a, np.ndarray) else a
+                                      for a in pred._parts[6:10])
+        exact, bt_el = elong.exact_rows().copy(), elong.bt.copy()
+        expect = modal_kernels.slack_test(
+            bt_free, btZa, f1, dyn.k_d, dyn.N0, elong.bound, dyn.BmT, elong.uf, bt_el, exact,
+            dyn._no_corr if corr is None else corr)
+        committed = expect.tobytes() == st.slack.tobytes()
+        if committed:
+            fix = pred._parts[3]
+            Zs, Cm = ((dyn._no_zs, dyn._no_cm) if fix is None else
+                      (np.ascontiguousarray(tab.op.Z[:, fix[0].idx]), fix[1]))
+            X1, up = np.empty_like(X4), np.empty(dyn._sup_Phi.shape[0])
+            modal_kernels.commit_step(X4.copy(), Xf, phi, tab.op.s_inv_1af, f1, Zs, Cm,
+                                      tab.A4, X1, dyn._sup_Phi, rs, f1, up)
+        assert dyn.commit(pred, f1) == committed
+        np.testing.assert_array_equal(dyn._state.slack, expect)
+        if committed:
+            np.testing.assert_array_equal(dyn._state.u, X1[0])
+            np.testing.assert_array_equal(dyn._state.a, X1[2])
+            np.testing.assert_array_equal(dyn.support_uplift(), up)
+            x, f = x1, f1
+    assert seen == {False, True}
+
+
 KERNEL_PROBE = r"""
 import logging
 import numpy as np
