@@ -904,23 +904,23 @@ class ModalCatenaryDynamics(CatenaryDynamics):
                 phi0 = (last[1] if last is not None and last[0] == key[1] else
                         self._position(tab, x0, _LOADED_1).phi)
             self._one_free = (st, key, (at, Xf, elong, wv, sm, k, coef))
-        sl = None if st.slack.tobytes() == self._no_slack else self._slack_set(tab, st.slack)
-        o = self._one_ops if sl is None else (sl.h0, sl.K1, sl.W, sl.idx, sl.W1, sl.bBtZs)
-        res = np.empty((4, 1))
-        btZa, Cm, corr, bt_free = modal_kernels.predict_one(
+        D = self.k_d.size
+        res, btZa = np.empty((4, 1)), np.empty((D, 1))
+        if st.slack.tobytes() == self._no_slack:
+            sl, o, Cm, corr, bt_free = None, self._one_ops, self._no_cm, self._no_corr, elong.bt
+        else:
+            sl = self._slack_set(tab, st.slack)
+            o = (sl.h0, sl.K1, sl.W, sl.idx, sl.W1, sl.bBtZs)
+            Cm, corr, bt_free = np.empty((sl.idx.size, 2)), np.empty(D), np.empty(D)
+        modal_kernels.predict_one(
             self._stacked4(st), tab.op.PX, tab.A4, f0, phi0, tab.op.s_inv_af,
-            1 if start else 0, self._P_cw,
-            self._el_cols, tab.small, self._Rs, k, coef, self.BmT32, self._bt32_starts,
-            self._bt32_bound, free, o[0], o[1], o[2], self.BmT, o[3], tab.cu, o[4], o[5],
-            tab.bdt2, tab.gdt, at.phi, sm, at.rs, Xf, wv, elong.bt, elong.bound, res)
-        w, v, G, H = res
-        if sl is None:
-            return Prediction(dt=dt, x1=x1, w_free=w, v_free=v, G=G.reshape(1, 1),
-                              H=H.reshape(1, 1),
-                              _parts=(st, Xf, at, None, tab, x1, elong.bt, btZa, elong, None))
-        return Prediction(dt=dt, x1=x1, w_free=w, v_free=v, G=G.reshape(1, 1),
-                          H=H.reshape(1, 1),
-                          _parts=(st, Xf, at, (sl, Cm), tab, x1, bt_free, btZa, elong, corr))
+            1 if start else 0, self._P_cw, self._el_cols, tab.small, self._Rs, k, coef,
+            self.BmT32, self._bt32_starts, self._bt32_bound, free, o[0], o[1], o[2], self.BmT,
+            o[3], tab.cu, o[4], o[5], tab.bdt2, tab.gdt, at.phi, sm, at.rs, Xf, wv, elong.bt,
+            elong.bound, res, btZa, Cm, corr, bt_free)
+        return Prediction(dt=dt, x1=x1, w_free=res[0], v_free=res[1], G=res[2:3], H=res[3:4],
+                          _parts=(st, Xf, at, None if sl is None else (sl, Cm), tab, x1, bt_free,
+                                  btZa, elong, None if sl is None else corr))
 
     def _free_elongations(self, uf: np.ndarray) -> "_FreeElongations":
         """The droppers' b^T u_free from the float32 copy of B^T, with its rounding bound in N

@@ -101,36 +101,41 @@ def _position_into(P_cw, el_cols, small, Rs, k, coef, phi, sm, rs, p):
 @_jit
 def predict_one(X4, PX, A4, f0, phi0, saf, n_start, P_cw, el_cols, small, Rs, k, coef, B32,
                 starts, bnd, free, h0, K1, W, BmT, idx, cu, W1, bBtZs, bdt2, gdt, phi, sm, rs,
-                Xf, wv, bt, bound, res):
+                Xf, wv, bt, bound, res, btZa, Cm, corr, bt_corr):
     """One load's prediction in one call (modal.py, _predict_one), the operations of the
     kernels position, free_step, elongations and slack_step in turn: with `free`, the load's
     tables at element k with Hermite coefficients coef (phi (1, m), sm (1, W), rs (S, 1)), the
     free step (Xf, wv) and the droppers' free elongations with their rounding bound (bt, bound);
     without, those of the last call (the same free step, another slack set). res (4,):
-    w_free, v_free, G, H. Returns (btZa (D, 1), Cm, corr, bt + corr): the slack droppers' (idx)
-    correction (slack_step's), or for none btZa0 (a copy), Cm (0, 2), corr and the sum empty."""
+    w_free, v_free, G, H; btZa (D, 1): the droppers' elongations per unit end load; with slack
+    droppers (idx) slack_step's Cm (s, 2), its correction corr (D,) of the free elongations and
+    their sum bt_corr = bt + corr (untouched without)."""
     if free:
         _position_into(P_cw, el_cols, small, Rs, k, coef, phi, sm, rs, 0)
         _free_into(X4, PX, A4, f0, phi0, saf, n_start, phi, Xf, wv)
         _elongations_into(B32, Xf[0], starts, bnd, bt, bound)
     D = bt.size
     q, R, t = _one_load(sm, coef)
-    btZa0 = np.empty((D, 1))
     for d in range(D):
-        btZa0[d, 0] = sm[0, 9 + d]
+        btZa[d, 0] = sm[0, 9 + d]
     if idx.size == 0:
         res[0], res[1] = q + wv[0, 0], wv[0, 1]
         res[2], res[3] = _one_compliance(R, t, bdt2, gdt)
-        return btZa0, np.empty((0, 2)), np.empty(0), np.empty(0)
+        return
     pz = np.empty((1, D))
     for d in range(D):
         pz[0, d] = sm[0, 9 + D + d]
     near = np.ones((1, 1), np.bool_)
-    w_free, v_free, G, H, corr, btZa, Cm = slack_step(
-        h0, K1, W, BmT, idx, cu, X4, Xf, W1, pz, pz, bBtZs, bt, btZa0, np.full((1, 1), t),
-        near, np.full((1, 1), R), np.full(1, q), wv, bdt2, gdt)
+    w_free, v_free, G, H, c, Z, C = slack_step(
+        h0, K1, W, BmT, idx, cu, X4, Xf, W1, pz, pz, bBtZs, bt, btZa.copy(),
+        np.full((1, 1), t), near, np.full((1, 1), R), np.full(1, q), wv, bdt2, gdt)
     res[0], res[1], res[2], res[3] = w_free[0], v_free[0], G[0, 0], H[0, 0]
-    return btZa, Cm, corr, bt + corr
+    for d in range(D):
+        corr[d] = c[d]
+        btZa[d, 0] = Z[d, 0]
+        bt_corr[d] = bt[d] + c[d]
+    for j in range(idx.size):
+        Cm[j, 0], Cm[j, 1] = C[j, 0], C[j, 1]
 
 _exact = numba.njit(cache=True, nogil=True)  # no reassociation (LLVM still fuses a * b + c)
 
@@ -373,7 +378,8 @@ def warm() -> None:
                     f64((E, 4, W)), f64((m, S)), 0, f64(4), np.zeros((D, m), np.float32),
                     np.zeros(2, np.int64), f64((D, 2)), True, f64(s), f64((s, s)),
                     f64((s, s)), f64((D, m)), sl, f64(3), f64((s, s)), f64((D, s)), 0.0, 0.0,
-                    phi, f64((1, W)), f64((S, 1)), Xf, wv, f64(D), f64(D), f64(4))
+                    phi, f64((1, W)), f64((S, 1)), Xf, wv, f64(D), f64(D), f64(4),
+                    f64((D, 1)), f64((s, 2)), f64(D), f64(D))
     commit_step(X4, Xf, phi, s1, f, f64((m, 0)), f64((0, 1 + P)), A4, X1, f64((S, m)),
                 f64((S, P)), f, f64(S))
     uplift(f64((S, m)), s1, f64((S, P)), f)
