@@ -916,8 +916,8 @@ class ModalCatenaryDynamics(CatenaryDynamics):
             self._stacked4(st), tab.op.PX, tab.A4, f0, phi0, tab.op.s_inv_af,
             1 if start else 0, self._P_cw, self._el_cols, tab.small, self._Rs, k, coef,
             self.BmT32, self._bt32_starts, self._bt32_bound, free, o[0], o[1], o[2], self.BmT,
-            o[3], tab.cu, o[4], o[5], tab.bdt2, tab.gdt, at.phi, sm, at.rs, Xf, wv, elong.bt,
-            elong.bound, res, btZa, Cm, corr, bt_free)
+            o[3], tab.cu, o[4], o[5], tab.bdt2, tab.gdt, _NEAR_1, at.phi, sm, at.rs, Xf, wv,
+            elong.bt, elong.bound, res, btZa, Cm, corr, bt_free)
         return Prediction(dt=dt, x1=x1, w_free=res[0], v_free=res[1], G=res[2:3], H=res[3:4],
                           _parts=(st, Xf, at, None if sl is None else (sl, Cm), tab, x1, bt_free,
                                   btZa, elong, None if sl is None else corr))

@@ -12,9 +12,9 @@ modal step (numba's import and typing context, the compiled code from the cache)
 quarter to a third of a step: EN 50318 300 km/h through the FMUs, run.json's stepping 1.62 s
 with the numpy step, 1.25 s with them, the whole command 3.5 s either way; the seed study's
 72-run grid (modes cached, 2 workers) 61-66 s (docs/fast_catenary.md, "Cost"). Compiling them
-costs ~5 s once per machine and version of modal_numba.py: the kernels are imported from a copy
-of that file in the machine's cache, beside which numba keeps what it compiled
-(`_load_kernels`).
+costs ~8 s once per machine and version of modal_numba.py (4.5 s before the one-load kernels
+of session 12): the kernels are imported from a copy of that file in the machine's cache,
+beside which numba keeps what it compiled (`_load_kernels`).
 
 The kernels reassociate sums (fastmath), so they differ from the numpy step by round-off only.
 """
@@ -103,7 +103,7 @@ def _load_kernels():
                 partial.write_bytes(text)
                 os.replace(partial, target)
                 logging.getLogger(PROGRESS_LOGGER).info(
-                    "catenary: compiling the modal step's kernels (about 5 s, once per machine "
+                    "catenary: compiling the modal step's kernels (about 8 s, once per machine "
                     "and version; kept in %s)", target.parent)
             spec = importlib.util.spec_from_file_location(name, target)
             module = importlib.util.module_from_spec(spec)

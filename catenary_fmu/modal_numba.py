@@ -100,8 +100,8 @@ def _position_into(P_cw, el_cols, small, Rs, k, coef, phi, sm, rs, p):
 
 @_jit
 def predict_one(X4, PX, A4, f0, phi0, saf, n_start, P_cw, el_cols, small, Rs, k, coef, B32,
-                starts, bnd, free, h0, K1, W, BmT, idx, cu, W1, bBtZs, bdt2, gdt, phi, sm, rs,
-                Xf, wv, bt, bound, res, btZa, Cm, corr, bt_corr):
+                starts, bnd, free, h0, K1, W, BmT, idx, cu, W1, bBtZs, bdt2, gdt, near, phi, sm,
+                rs, Xf, wv, bt, bound, res, btZa, Cm, corr, bt_corr):
     """One load's prediction in one call (modal.py, _predict_one), the operations of the
     kernels position, free_step, elongations and slack_step in turn: with `free`, the load's
     tables at element k with Hermite coefficients coef (phi (1, m), sm (1, W), rs (S, 1)), the
@@ -109,7 +109,8 @@ def predict_one(X4, PX, A4, f0, phi0, saf, n_start, P_cw, el_cols, small, Rs, k,
     without, those of the last call (the same free step, another slack set). res (4,):
     w_free, v_free, G, H; btZa (D, 1): the droppers' elongations per unit end load; with slack
     droppers (idx) slack_step's Cm (s, 2), its correction corr (D,) of the free elongations and
-    their sum bt_corr = bt + corr (untouched without)."""
+    their sum bt_corr = bt + corr (untouched without). near: the read-only (1, 1) mask of
+    modal.py's one-load positions (slack_step's compiled code for their types, not another)."""
     if free:
         _position_into(P_cw, el_cols, small, Rs, k, coef, phi, sm, rs, 0)
         _free_into(X4, PX, A4, f0, phi0, saf, n_start, phi, Xf, wv)
@@ -125,7 +126,6 @@ def predict_one(X4, PX, A4, f0, phi0, saf, n_start, P_cw, el_cols, small, Rs, k,
     pz = np.empty((1, D))
     for d in range(D):
         pz[0, d] = sm[0, 9 + D + d]
-    near = np.ones((1, 1), np.bool_)
     w_free, v_free, G, H, c, Z, C = slack_step(
         h0, K1, W, BmT, idx, cu, X4, Xf, W1, pz, pz, bBtZs, bt, btZa.copy(),
         np.full((1, 1), t), near, np.full((1, 1), R), np.full(1, q), wv, bdt2, gdt)
@@ -378,7 +378,7 @@ def warm() -> None:
                     f64((E, 4, W)), f64((m, S)), 0, f64(4), np.zeros((D, m), np.float32),
                     np.zeros(2, np.int64), f64((D, 2)), True, f64(s), f64((s, s)),
                     f64((s, s)), f64((D, m)), sl, f64(3), f64((s, s)), f64((D, s)), 0.0, 0.0,
-                    phi, f64((1, W)), f64((S, 1)), Xf, wv, f64(D), f64(D), f64(4),
+                    near, phi, f64((1, W)), f64((S, 1)), Xf, wv, f64(D), f64(D), f64(4),
                     f64((D, 1)), f64((s, 2)), f64(D), f64(D))
     commit_step(X4, Xf, phi, s1, f, f64((m, 0)), f64((0, 1 + P)), A4, X1, f64((S, m)),
                 f64((S, P)), f, f64(S))
