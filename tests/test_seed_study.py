@@ -48,3 +48,23 @@ def test_quick_seed_study_writes_verdicts_tables_and_figures(tmp_path, capsys):
     out = capsys.readouterr()
     assert again == code and json.loads(out.out)["table"] == report["table"]
     assert "6 already done, 0 to run" in out.err
+    # the fast path (--catenary-model modal) into the same folder: its own runs (the full
+    # model's are not taken for them), the same stds within the issue-12 acceptance (1 %), and
+    # the verdicts say which catenary made them
+    fast = main(["validate", "seed-presag", "--quick", "--json", "--out", str(tmp_path),
+                 "--workers", "2", "--catenary-model", "modal"])
+    out = capsys.readouterr()
+    modal = json.loads(out.out)
+    assert "0 already done, 6 to run" in out.err
+    assert modal["catenary_model"] == "modal" and report["catenary_model"] == "full"
+    assert fast in (0, 1)
+    table_m = pd.read_csv(tmp_path / "std_dsa380_reference_base.csv", index_col=0)
+    stds_m = table_m[[c for c in table_m.columns if c.startswith("std_")]].to_numpy()
+    np.testing.assert_allclose(stds_m, stds, rtol=0.01)
+    assert json.loads((tmp_path / "verdicts.json").read_text())["catenary_model"] == "modal"
+    assert (tmp_path / "verdicts.md").read_text().startswith("Catenary model: modal")
+
+
+def test_the_catenary_model_is_a_seed_presag_option_only(capsys):
+    assert main(["validate", "en50318-2002", "--catenary-model", "modal"]) == 2
+    assert "--catenary-model: only for the seed-presag study" in capsys.readouterr().err

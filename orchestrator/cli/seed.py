@@ -44,7 +44,8 @@ def main(args) -> int:
             "runs only what is missing; --quick runs a small grid")
     with StopRequest() as stop:
         try:
-            result = run_study(plan, out, workers, say=say, stop=stop)
+            result = run_study(plan, out, workers, say=say, stop=stop,
+                               catenary_model=getattr(args, "catenary_model", None) or "full")
         except StudyError as exc:
             error(str(exc))
             return 1
@@ -55,7 +56,8 @@ def main(args) -> int:
     names = {f["id"]: f["seed"] for f in plan.measures["finding"]}
     table = result["table"]
     if args.json:
-        print(json.dumps({"quick": quick, "grid": result["grid"], "table": table,
+        print(json.dumps({"quick": quick, "catenary_model": result["catenary_model"],
+                          "grid": result["grid"], "table": table,
                           "findings": [{"id": i, "finding": names[i], **row}
                                        for i, row in table.items()]}, indent=2, default=float))
     else:

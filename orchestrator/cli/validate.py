@@ -43,6 +43,11 @@ def register(sub) -> None:
         p.add_argument(f"--{name}", default=None, metavar="A,B",
                        help=f"seed-presag: only these {what}, comma-separated (default all): "
                             "a part of the study, judged on what it has")
+    p.add_argument("--catenary-model", default=None, choices=("full", "modal"),
+                   help="seed-presag: the catenary of every run (default full, the reference; "
+                        "modal: the fast path, about 3.4x less time; on the dsa380 / reference "
+                        "/ base case every run's statistics within 0.24 %% std and 0.5 N of the "
+                        "full model's, docs/seed-presag/README.md)")
     p.add_argument("--json", action="store_true",
                    help='print {"passed": ..., "checks": [...]} as JSON')
     p.add_argument("--out", default=None, metavar="DIR",
@@ -56,7 +61,8 @@ def main(args) -> int:
     if case == "seed-presag":
         from .seed import main as seed_main
         return seed_main(args)
-    given = [f"--{n}" for n in ("classes", "pantographs", "variants", "workers")
+    given = [f"--{n.replace('_', '-')}" for n in ("classes", "pantographs", "variants",
+                                                  "workers", "catenary_model")
              if getattr(args, n, None) is not None] + (["--quick"] if args.quick else [])
     if given:
         error(f"{', '.join(given)}: only for the seed-presag study, not for {case}")

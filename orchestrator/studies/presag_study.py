@@ -193,10 +193,19 @@ class StudyError(ValueError):
     """A study that cannot be judged (runs failed or missing); the message says which."""
 
 
+CATENARY_MODELS = ("full", "modal")
+
+
 def run_study(plan: Plan, out: Path, workers: int | None = None, say=log.info,
-              stop=None) -> dict | None:
+              stop=None, catenary_model: str = "full") -> dict | None:
     """Every case's sweep (resumable), then the verdicts, tables and figures; None when `stop`
-    ended it first (nothing judged; the same call resumes)."""
+    ended it first (nothing judged; the same call resumes). `catenary_model`: "full" (the
+    reference, the study's runs as they were made) or "modal" (the fast path: each run with
+    run.catenary_model = "modal", so its stored runs are other runs than the full model's)."""
+    if catenary_model not in CATENARY_MODELS:
+        raise StudyError(f"catenary model: expected one of {', '.join(CATENARY_MODELS)}, got "
+                         f"{catenary_model!r}")
+    axes_extra = () if catenary_model == "full" else (("run.catenary_model", (catenary_model,)),)
     out.mkdir(parents=True, exist_ok=True)
     cases = plan.cases()
     say(f"pre-sag study: {len(cases)} cases x {len(plan.speeds)} speeds x {len(plan.presags)} "
@@ -206,13 +215,15 @@ def run_study(plan: Plan, out: Path, workers: int | None = None, say=log.info,
         base = case_scenario(out, pan, var, cls)
         sweep = Sweep(name=f"{pan}/{var}/{cls}", origin="seed-presag study", base=base,
                       driver="direct", axes=(("run.speed_km_h", plan.speeds),
-                                             ("line.presag_per_mille", plan.presags)))
+                                             ("line.presag_per_mille", plan.presags),
+                                             *axes_extra))
         say(f"case {n}/{len(cases)}: pantograph {pan}, variant {var}, {cls} class")
         rows = run_sweep(sweep, out / "cases" / pan / var / cls, workers, say=say, stop=stop)
         if stop is not None and stop():
             return None
         tables.setdefault((pan, var), {})[cls] = _tables(rows, plan, sweep.name)
     result = judge_study(plan, tables)
+    result["catenary_model"] = catenary_model
     write_outputs(out, plan, tables, result)
     return result
 
@@ -342,7 +353,11 @@ def verdicts_markdown(plan: Plan, result: dict) -> str:
     pans = [p for p in plan.pantographs if f"{p}/reference" in result["cases"]]
     variants = [v for v in plan.variants if v != "reference"]
     head = ["finding", *pans, "overall", *[f"{plan.variant_pantograph}, {v}" for v in variants]]
-    lines = [f"Grid: classes {', '.join(plan.classes)}; speeds {', '.join(f'{v:g}' for v in plan.speeds)} km/h; "
+    lines = [f"Catenary model: {result.get('catenary_model', 'full')}"
+             + (" (the fast path: docs/seed-presag/README.md says how it compares)"
+                if result.get("catenary_model", "full") != "full" else " (the reference)")
+             + ".", "",
+             f"Grid: classes {', '.join(plan.classes)}; speeds {', '.join(f'{v:g}' for v in plan.speeds)} km/h; "
              f"pre-sags {', '.join(f'{p:g}' for p in plan.presags)} per mille. Measures: "
              "orchestrator/studies/references/seed_measures.toml (fixed before the grid ran).", "",
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
