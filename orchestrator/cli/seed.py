@@ -61,8 +61,11 @@ def main(args) -> int:
                           "findings": [{"id": i, "finding": names[i], **row}
                                        for i, row in table.items()]}, indent=2, default=float))
     else:
+        model = result["catenary_model"]
         print("\nSeed pre-sag study" + (" (QUICK: a small grid; verdicts on it only)" if quick
-                                        else "") + ": verdicts under the fixed measures "
+                                        else "")
+              + ("" if model == "full" else f" with the {model} catenary")
+              + ": verdicts under the fixed measures "
               "(orchestrator/studies/references/seed_measures.toml)")
         for i, row in table.items():
             by = ", ".join(f"{p} {v}" for p, v in row["by_pantograph"].items() if v)
