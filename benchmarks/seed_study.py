@@ -8,8 +8,13 @@ eigen-analysis of each distinct line, one per tension class and pre-sag; cached 
 $OCL_COSIM_CACHE, so a second modal pass shows the cached cost: --modal-twice).
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/seed_study.py [--grid quick|seed] [--workers 2]
-        [--modal-twice] [--no-full] [--cold]
+        [--modal-twice] [--no-full] [--cold] [--compare ../checkout-before]
     (OCL_COSIM_NUMBA=0: the workers' modal step without its compiled kernels)
+
+--compare PATH: then the same command with the code of another checkout (its own
+benchmarks/seed_study.py, with PYTHONPATH=PATH so that its workers import its packages, not the
+installed ones), and the ratio of the modal passes: the machine's speed moves from night to
+night, so only figures of one command compare.
 
 --cold: an empty cache of this command's own (a new temporary OCL_COSIM_CACHE, which the
 workers inherit): the first time on a machine, the eigen-analyses and the kernels' compilation
@@ -20,14 +25,21 @@ included; with --modal-twice the second modal pass then shows the same grid cach
 
 import argparse
 import os
+import re
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
 
-from catenary_fmu import modal_kernels
-from orchestrator.studies.sweep import Sweep, load_sweep, run_sweep
-
 ROOT = Path(__file__).resolve().parents[1]
+# this checkout's packages, for this process and its workers (not whichever is installed)
+sys.path.insert(0, str(ROOT))
+os.environ["PYTHONPATH"] = os.pathsep.join([str(ROOT), *filter(None, [os.environ.get(
+    "PYTHONPATH")])])
+
+from catenary_fmu import modal_kernels  # noqa: E402
+from orchestrator.studies.sweep import Sweep, load_sweep, run_sweep  # noqa: E402
 
 
 def grid(name: str) -> Sweep:
@@ -58,7 +70,38 @@ def main():
                     help="start from an empty temporary mode cache (the first time on a machine)")
     ap.add_argument("--no-full", action="store_true",
                     help="only the modal pass(es): no full pass, no ratio")
+    ap.add_argument("--compare", type=Path, metavar="PATH",
+                    help="then the same with the code of this checkout (e.g. a worktree of main)")
     args = ap.parse_args()
+    if args.compare is not None and not (args.compare / "benchmarks" / "seed_study.py").is_file():
+        ap.error(f"--compare: {args.compare} is not a checkout of ocl-cosim (no "
+                 "benchmarks/seed_study.py)")
+    cache = os.environ.get("OCL_COSIM_CACHE")
+    mine = run(args)
+    if args.compare is None:
+        return
+    other = args.compare.resolve()
+    print(f"\nthe same with {other}:", flush=True)
+    argv = [sys.executable, str(other / "benchmarks" / "seed_study.py"), "--grid", args.grid,
+            "--workers", str(args.workers)] + [f"--{k.replace('_', '-')}" for k in
+                                               ("modal_twice", "cold", "no_full")
+                                               if getattr(args, k)]
+    env = {k: v for k, v in os.environ.items() if k != "OCL_COSIM_CACHE"}
+    if cache is not None:
+        env["OCL_COSIM_CACHE"] = cache
+    env["PYTHONPATH"] = os.pathsep.join([str(other), *filter(None, [env.get("PYTHONPATH")])])
+    done = subprocess.run(argv, env=env, cwd=other, capture_output=True, text=True)
+    print(done.stdout.rstrip())
+    if done.returncode:
+        sys.exit(f"--compare: the other checkout's command failed:\n{done.stderr[-2000:]}")
+    theirs = [float(t) for t in re.findall(r"^modal.*?:\s+([0-9.]+) s wall", done.stdout, re.M)]
+    for k, (a, b) in enumerate(zip(mine, theirs)):
+        print(f"modal{' (modes cached)' if k else ''}: this {a:.1f} s, compared {b:.1f} s: "
+              f"this / compared {a / b:.2f}x")
+
+
+def run(args) -> list[float]:
+    """This checkout's passes, printed; the modal passes' wall times."""
     if args.cold:
         os.environ["OCL_COSIM_CACHE"] = tempfile.mkdtemp(prefix="ocl-seed-bench-cache-")
     sweep = grid(args.grid)
@@ -76,14 +119,16 @@ def main():
     if args.no_full:
         for k, (t, rows) in enumerate(passes):
             ok = sum(r.get("status") == "ok" for r in rows)
-            print(f"modal{' (modes cached)' if k else ''}: {t:8.1f} s wall ({ok}/{n} ok)")
-        return
+            print(f"modal{' (modes cached)' if k else ''}: {t:8.1f} s wall ({ok}/{n} ok)",
+                  flush=True)
+        return [t for t, _ in passes]
     ok = sum(r.get("status") == "ok" for r in rows_full)
     print(f"full:  {t_full:8.1f} s wall ({ok}/{n} ok)")
     for k, (t, rows) in enumerate(passes):
         print(f"modal{' (modes cached)' if k else ''}: {t:8.1f} s wall, ratio full / modal "
               f"{t_full / t:.2f}; largest differences modal - full over the grid: "
-              + _differences(rows_full, rows))
+              + _differences(rows_full, rows), flush=True)
+    return [t for t, _ in passes]
 
 
 def _differences(rows_a, rows_b) -> str:
