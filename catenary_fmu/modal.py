@@ -889,7 +889,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         if fb is not None and fb[1] == key and (fb[0] is st or (
                 fb[0].u is st.u and fb[0].v is st.v and fb[0].a is st.a)):
             at, Xf, elong, wv, sm, k, coef = fb[2]
-            free, phi0 = False, at.phi
+            free, phi0 = False, at.phi  # (phi0 is not read without the free step)
         else:
             k, c = self._hermite(float(x1[0]))
             coef = np.array(c)
@@ -1182,15 +1182,12 @@ class _Position(NamedTuple):
 
 
 class _OneAt(NamedTuple):
-    """What a commit reads of one load's position made by `_predict_one` (a `_Position`'s
-    fields of the same names: one load that carries its end force)."""
+    """What `_commit_one` reads of one load's position made by `_predict_one` (as a
+    `_Position`'s fields of the same names); its type marks the prediction as one of those."""
 
     phi: np.ndarray  # (1, m)
     rs: np.ndarray  # (S, 1)
     key: bytes
-    all_loaded: bool = True
-    phis: None = None
-    loaded: np.ndarray = _LOADED_1
 
 
 class _FreeElongations:

@@ -106,7 +106,7 @@ def predict_one(X4, PX, A4, f0, phi0, saf, n_start, P_cw, el_cols, small, Rs, k,
     kernels position, free_step, elongations and slack_step in turn: with `free`, the load's
     tables at element k with Hermite coefficients coef (phi (1, m), sm (1, W), rs (S, 1)), the
     free step (Xf, wv) and the droppers' free elongations with their rounding bound (bt, bound);
-    without, those of the last call (the same free step, another slack set). res (4,):
+    without, those of the last call (the same free step, another slack set). res (4, 1):
     w_free, v_free, G, H; btZa (D, 1): the droppers' elongations per unit end load; with slack
     droppers (idx) slack_step's Cm (s, 2), its correction corr (D,) of the free elongations and
     their sum bt_corr = bt + corr (untouched without). near: the read-only (1, 1) mask of
