@@ -297,14 +297,15 @@ class Catenary(kit.Slave):
 
     # -- stepping -------------------------------------------------------------------------------
     def _advance(self, current_time: float, step_size: float) -> bool:
-        before = self._wire_height.copy()
         try:
             self._stepper.do_step(step_size, self._x, self._speed, self._force,
                                   self._force_rate)
         except Exception as exc:  # e.g. non-finite inputs
             return self._step_failed(current_time, step_size, exc)
+        # (new - old) / h in place: the numbers of the difference of a copy, without the copy
+        np.subtract(self._stepper.wire_height, self._wire_height, out=self._wire_height_rate)
+        self._wire_height_rate /= step_size
         self._copy_outputs()
-        self._wire_height_rate[:] = (self._wire_height - before) / step_size
         return True
 
     # -- state (rollback and serialisation of the whole model, not only the variables) ----------
