@@ -239,7 +239,7 @@ class CatenaryStepper:
             self._active |= new
             self._all_active = bool(self._active.all())
             self.dyn.step(dt, x, x1, f, f1)
-        elif self._pred is not None and self._matches(dt, x, x1, f):
+        elif self._pred is not None and self._matches(dt, x.tolist() + x1.tolist() + f.tolist()):
             pred = self._pred
             if self.dyn.commit(pred, f1):  # the predicted step: its end values are affine in f1
                 if n == 1:  # G @ f1 of one slot: its product (the same number, no matmul)
@@ -264,18 +264,10 @@ class CatenaryStepper:
         elementwise float64 arithmetic is Python's), a microsecond each instead of a numpy
         call's several."""
         x0, f0 = x.item(), f.item()
-        x1v = x0 + speed.item() * dt
+        x1 = self._end_one(x0 + speed.item() * dt)
         f1 = np.array([f0 + f_rate.item() * dt])
-        lo, hi = self._line_ends
-        if lo <= x1v <= hi:
-            x1 = np.array([x1v])
-        else:
-            x1 = self._clamp(np.array([x1v]))
-            x1v = x1.item()
         heights = None
-        p = self._pred_key
-        if (p is not None and abs(dt - p[0]) <= 1e-12 * dt and abs(x0 - p[1][0]) <= 1e-9
-                and abs(x1v - p[1][1]) <= 1e-9 and abs(f0 - p[1][2]) <= 1e-9):  # `_matches`
+        if self._pred is not None and self._matches(dt, [x0, x1.item(), f0]):
             pred = self._pred
             if self.dyn.commit(pred, f1):
                 f1v = f1.item()
@@ -289,15 +281,20 @@ class CatenaryStepper:
         self._x, self._speed, self._f, self._rate = x1, speed, f1, f_rate
         self._outputs(heights)
 
-    def _matches(self, dt, x0, x1, f0) -> bool:
+    def _matches(self, dt, values: list) -> bool:
         """Whether a step is the predicted one (same length, positions within 1 nm, start
-        forces within 1e-9 N: a master's own arithmetic for x and f need not be bit-equal)."""
+        forces within 1e-9 N: a master's own arithmetic for x and f need not be bit-equal);
+        values: the step's start positions, end positions and start forces as floats."""
         p = self._pred_key
         if p is None or abs(dt - p[0]) > 1e-12 * dt:
             return False
         # in floats: a few slots (a NaN never matches: every comparison with it is false)
-        return all(abs(a - b) <= 1e-9 for a, b in zip(x0.tolist() + x1.tolist() + f0.tolist(),
-                                                       p[1]))
+        return all(abs(a - b) <= 1e-9 for a, b in zip(values, p[1]))
+
+    def _end_one(self, x1: float) -> np.ndarray:
+        """One slot's end position x1 as an array, within the line (`_clamp`'s values)."""
+        lo, hi = self._line_ends
+        return np.array([x1]) if lo <= x1 <= hi else self._clamp(np.array([x1]))
 
     def _clamp(self, x, fresh: bool = False):
         """x within the line: a slot off the line carries no force and sees the end (np.clip's
@@ -320,9 +317,7 @@ class CatenaryStepper:
         d = self.dyn
         h = self.prediction_step
         if self._one:  # as below, on floats (see _do_step_one)
-            x1v = self._x.item() + self._speed.item() * h
-            lo, hi = self._line_ends
-            x1 = np.array([x1v]) if lo <= x1v <= hi else self._clamp(np.array([x1v]))
+            x1 = self._end_one(self._x.item() + self._speed.item() * h)
             f_likely = np.array([self._f.item() + self._rate.item() * h])
         else:
             x1 = self._clamp(self._x + self._speed * h, fresh=True)

@@ -715,21 +715,14 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         slack = self._slack_after(pred, f1)
         changed = slack.tobytes() != st.slack.tobytes()
         if not force and changed:
-            self._state = CatenaryState(time=st.time, u=st.u, v=st.v, a=st.a, slack=slack,
-                                        load_x=st.load_x, load_f=st.load_f)
+            self._state = _with_slack(st, slack)
             return False
         X4 = self._stacked4(st)
         X1 = np.empty_like(X4)
         f1e = f1 if pos.all_loaded else f1 * pos.loaded  # the loads that carry an end force
         up = None
         if self.use_kernels:
-            if fix is None:
-                Zs, Cm = self._no_zs, self._no_cm
-            else:
-                sl, Cm = fix
-                if sl.Zs is None:
-                    sl.Zs = np.ascontiguousarray(tab.op.Z[:, sl.idx])
-                Zs = sl.Zs
+            Zs, Cm = self._slack_columns(tab, fix)
             up = np.empty(self._sup_Phi.shape[0])
             modal_kernels.commit_step(X4, Xf, pos.phi, tab.op.s_inv_1af, f1e, Zs, Cm, tab.A4,
                                       X1, self._sup_Phi, pos.rs, f1, up)
@@ -742,29 +735,39 @@ class ModalCatenaryDynamics(CatenaryDynamics):
                 sl, Cm = fix
                 a1 += _times(sl.Zs, Cm[:, 0] + Cm[:, 1:] @ f1)
             np.matmul(tab.A4, X4, out=X1[:3])
-        u1, v1, a1 = X1[0], X1[1], X1[2]
-        self._state = CatenaryState(time=st.time + pred.dt, u=u1, v=v1, a=a1, slack=slack,
-                                    load_x=x1, load_f=f1)
-        self._buf = (u1, v1, a1, X1)
+        self._committed(st, pred.dt, X1, slack, x1, f1, pos, up)
         self._t1 = None if t1 is None else (pos, f1.tobytes(), t1)  # next step's start loads
+        return True
+
+    def _committed(self, st, dt, X1, slack, x1, f1, pos, up) -> None:
+        """The state a commit ends in, X1[:3] = [u1; v1; a1] with this slack set, and what the
+        next steps read of it: its stacked block, the load's position (the uplift's residual
+        and the next start load's mode shapes) and the steady arms' uplift (None: not made)."""
+        u1, v1, a1 = X1[0], X1[1], X1[2]
+        self._state = self._next_state(st, dt, u1, v1, a1, slack, x1, f1)
+        self._buf = (u1, v1, a1, X1)
         self._rs_last = (pos.key, pos.rs)
         self._one_phi = (pos.key, pos.phi)  # the next step's start load (_predict_one)
         self._last = (x1, f1)
         self._uplift_at = None if up is None else (self._state, up)
-        return True
+
+    def _slack_columns(self, tab, fix) -> tuple[np.ndarray, np.ndarray]:
+        """(Z_s, Cm) of a prediction's slack correction for the compiled commit: S^-1 b_s of
+        its slack droppers (m, s) contiguous, made once per slack set, and [zc0, corr1]; empty
+        without slack droppers."""
+        if fix is None:
+            return self._no_zs, self._no_cm
+        sl, Cm = fix
+        if sl.Zs is None:
+            sl.Zs = np.ascontiguousarray(tab.op.Z[:, sl.idx])
+        return sl.Zs, Cm
 
     def _commit_one(self, pred: Prediction, f1: np.ndarray, force: bool) -> bool:
         """`commit` of a `_predict_one` prediction: its slack test and (unless that changes
         the slack set) the end state with the steady arms' uplift in one kernel call
         (commit_one: the numbers of slack_test and commit_step)."""
         st, Xf, at, fix, tab, x1, bt_free, btZa, elong, corr = pred._parts
-        if fix is None:
-            Zs, Cm = self._no_zs, self._no_cm
-        else:
-            sl, Cm = fix
-            if sl.Zs is None:
-                sl.Zs = np.ascontiguousarray(tab.op.Z[:, sl.idx])
-            Zs = sl.Zs
+        Zs, Cm = self._slack_columns(tab, fix)
         X4 = self._stacked4(st)
         X1 = np.empty_like(X4)
         up = np.empty(self._sup_Phi.shape[0])
@@ -774,18 +777,10 @@ class ModalCatenaryDynamics(CatenaryDynamics):
                 elong.exact_rows(), self._no_corr if corr is None else corr, st.slack, force,
                 X4, Xf, at.phi, tab.op.s_inv_1af, Zs, Cm, tab.A4, X1, self._sup_Phi, at.rs, up,
                 slack):
-            self._state = CatenaryState(time=st.time, u=st.u, v=st.v, a=st.a, slack=slack,
-                                        load_x=st.load_x, load_f=st.load_f)
+            self._state = _with_slack(st, slack)
             return False
-        u1, v1, a1 = X1[0], X1[1], X1[2]
-        self._state = CatenaryState(time=st.time + pred.dt, u=u1, v=v1, a=a1, slack=slack,
-                                    load_x=x1, load_f=f1)
-        self._buf = (u1, v1, a1, X1)
+        self._committed(st, pred.dt, X1, slack, x1, f1, at, up)
         self._t1 = None
-        self._rs_last = (at.key, at.rs)
-        self._one_phi = (at.key, at.phi)
-        self._last = (x1, f1)
-        self._uplift_at = (self._state, up)
         return True
 
     def refine(self, pred: Prediction, f1) -> bool:
@@ -795,8 +790,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         slack = self._slack_after(pred, f1)
         if slack.tobytes() == st.slack.tobytes():
             return True
-        self._state = CatenaryState(time=st.time, u=st.u, v=st.v, a=st.a, slack=slack,
-                                    load_x=st.load_x, load_f=st.load_f)
+        self._state = _with_slack(st, slack)
         return False
 
     def _slack_after(self, pred: Prediction, f1: np.ndarray) -> np.ndarray:
@@ -1113,6 +1107,12 @@ class ModalCatenaryDynamics(CatenaryDynamics):
             Q[:, j * m:(j + 1) * m] = K1B * tab.cu[j]
         Q[:, 3 * m:] = sl.W @ BmTs
         sl.Q, sl.Zs = Q, np.ascontiguousarray(tab.op.Z[:, sl.idx])
+
+
+def _with_slack(st: CatenaryState, slack: np.ndarray) -> CatenaryState:
+    """The state st with another slack set (the active set's next guess; nothing moved)."""
+    return CatenaryState(time=st.time, u=st.u, v=st.v, a=st.a, slack=slack, load_x=st.load_x,
+                         load_f=st.load_f)
 
 
 _NEAR_1 = np.ones((1, 1), bool)  # one load: near itself
