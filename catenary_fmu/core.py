@@ -288,8 +288,12 @@ class CatenaryStepper:
         p = self._pred_key
         if p is None or abs(dt - p[0]) > 1e-12 * dt:
             return False
-        # in floats: a few slots (a NaN never matches: every comparison with it is false)
-        return all(abs(a - b) <= 1e-9 for a, b in zip(values, p[1]))
+        # in floats: a few slots (a NaN never matches: every comparison with it is false); a
+        # loop rather than all() over a generator: a third of the time, every step
+        for a, b in zip(values, p[1]):
+            if not abs(a - b) <= 1e-9:
+                return False
+        return True
 
     def _end_one(self, x1: float) -> np.ndarray:
         """One slot's end position x1 as an array, within the line (`_clamp`'s values)."""
