@@ -248,7 +248,7 @@ def _table(name: str, b: dict) -> list[str]:
                     f"{b[key + ' rest']:9.1f} {1e3 / b[key]:17.2f}")
     c = b["fmi_calls"]
     rows += [f"  FMI layer (the rest, fmu - in-process): {b['fmi_layer']:.1f} us per step",
-             f"  FMI layer by call (fmu - in-process, us per call): " + ", ".join(
+             "  FMI layer by call (fmu - in-process, us per call): " + ", ".join(
                  f"{k} {c['per_call']['fmu'][k]:.1f} - {c['per_call']['in-process'][k]:.1f}"
                  for k in c["per_call"]["fmu"]),
              f"  FMI layer per step from the calls (a set, a doStep, a get per FMU): "

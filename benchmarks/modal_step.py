@@ -84,6 +84,17 @@ def modal_cores(statics) -> dict:
     return cores
 
 
+def full_cores(statics) -> dict:
+    cores = {"fast": CatenaryDynamics.from_statics(statics, DynamicsOptions())}
+    cores["fast"].use_kernels = False
+    if modal_kernels.INSTALLED:
+        cores["compiled"] = CatenaryDynamics.from_statics(statics, DynamicsOptions())
+        cores["compiled"].use_kernels = True
+    cores["reference"] = ReferenceCatenaryDynamics.from_statics(
+        statics, DynamicsOptions(load_response_budget_mb=0.0))
+    return cores
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--spans", type=int, nargs="+", default=[5, 10])
@@ -102,10 +113,7 @@ def main():
     rows = []
     for spans in args.spans:
         statics = form_find(load_line(line_for(spans)), MeshOptions(element_length_m=1.0, dim=2))
-        cores = modal_cores(statics) if args.model == "modal" else {
-            "fast": CatenaryDynamics.from_statics(statics, DynamicsOptions()),
-            "reference": ReferenceCatenaryDynamics.from_statics(
-                statics, DynamicsOptions(load_response_budget_mb=0.0))}
+        cores = modal_cores(statics) if args.model == "modal" else full_cores(statics)
         for cat in cores.values():
             cat.initialize()
             cat.operator(1e-3)  # set-up (factorisation, precomputed responses) not timed

@@ -41,6 +41,7 @@ import scipy.sparse as sp
 from scipy.linalg import lapack
 
 from .catenary import CW
+from . import modal_kernels
 from .eigen import upper_band
 from .statics import CatenaryStatics
 from .structure import Structure
@@ -200,6 +201,19 @@ class BandedCholesky:
                                 f"(LAPACK dpbtrf info {info}): some part of the catenary is not "
                                 "held, or a mass or stiffness is negative")
         self._c = c
+        self._rd = None
+
+    @property
+    def band(self) -> np.ndarray:
+        """The factor U (S = U^T U) in LAPACK's upper band storage, (kd + 1, n), Fortran order."""
+        return self._c
+
+    @property
+    def rdiag(self) -> np.ndarray:
+        """1 / diag(U), for the compiled solve (modal_numba.fe_free)."""
+        if self._rd is None:
+            self._rd = 1.0 / self._c[-1]
+        return self._rd
 
     def solve(self, b: np.ndarray, overwrite: bool = False) -> np.ndarray:
         """S^-1 b; `overwrite`: b may be overwritten (and is the answer where it is a
@@ -256,6 +270,7 @@ class _Operator:
     W: _Columns | None = None
     slack_tables: dict = field(default_factory=dict)  # per slack set: see _slack_tables
     Zc: _Columns | None = None  # S^-1 b_d column by column (lazy models; Z, BtZ then None)
+    unit_cols: dict = field(default_factory=dict)  # per contact-wire element: see _unit_at
 
 
 @dataclass(frozen=True)
@@ -316,6 +331,8 @@ class Basis:
 
 
 class CatenaryDynamics:
+    _KERNELS = "fe"  # the compiled kernels' set it steps with (modal_kernels.load)
+
     def __init__(self, setup: DynamicSetup, options: DynamicsOptions = DynamicsOptions(),
                  fine: FineSystem | None = None, basis: Basis | None = None, lazy: bool = False):
         self.setup = setup
@@ -371,6 +388,18 @@ class CatenaryDynamics:
         self._xl = self._x.tolist()
         self._cw_L0l = self._cw_L0.tolist()
         self._state: CatenaryState | None = None
+        # the compiled kernels where they are switched on (modal_kernels.py) for the step's
+        # O(n) passes (the free solve, the end motion), else numpy and LAPACK: the same numbers
+        # to round-off
+        self.use_kernels = modal_kernels.enabled()
+        self._Kr = None  # K in row band storage (_band_K)
+        self._no_loads = (np.zeros(0, np.int64), np.zeros(0))
+        # one load's compiled step (_fe_predict_one): the static heights of each contact-wire
+        # element's DOFs, the slack tables of no slack dropper (made at its first use), the
+        # free solve's loads marked as not loaded (no unit-load column)
+        self._cw_q = setup.q[self._cw_full]
+        self._fe_no_slack = None
+        self._one_off = np.zeros(1, bool)
 
     @classmethod
     def from_statics(cls, statics: CatenaryStatics,
@@ -593,6 +622,9 @@ class CatenaryDynamics:
         get no compliance column (saves a solve each) and must end the step with zero force."""
         st, x1, f0, x0 = self._step_inputs(dt, x1, f0, x0)
         op = self.operator(dt)
+        if (x1.size == 1 and (loaded is None or loaded[0]) and op.W is not None
+                and self._kernels_loaded() and self._band_K(op) is not None):
+            return self._fe_predict_one(st, op, dt, x1, f0, x0)
         g, b = self.gamma, self.nb
         loaded = np.ones(x1.size, bool) if loaded is None else np.asarray(loaded, bool)
         P4, Y0 = self._base_solve(st, op, dt, x0, x1, f0, loaded)
@@ -660,6 +692,23 @@ class CatenaryDynamics:
                 cached[0] is st or _same_motion(cached[0], st)):
             return cached[2]
         af = self.af
+        n_l = int(loaded.sum())
+        Kr = self._band_K(op) if op.W is not None and self._kernels_loaded() else None
+        if Kr is not None:  # the same in one compiled call, the unit loads' columns as below
+            P = np.empty((5, self.n_dofs))
+            Y = np.empty((self.n_dofs, 1 + n_l), order="F")
+            if x0.size:
+                e, coef = self._locate(x0)
+                l_idx, l_val = self._cw_red[e].ravel(), (coef * (af * f0)[:, None]).ravel()
+            else:
+                l_idx, l_val = self._no_loads
+            modal_kernels.fe_free(_motion(st), op.predictors, Kr, op.lu.band, op.lu.rdiag, l_idx,
+                                  l_val, P, Y[:, 0])
+            if n_l:
+                self._unit_columns(op, x1, loaded, n_l, Y)
+            out = (P, Y)
+            self._base = (st, key, out)
+            return out
         P = op.predictors @ _motion(st)
         # S^-1 [af F - M x_m - K (u_c + beta v_c)] with one sparse product: M = (S - c_k K) / c_m,
         # so it is S^-1 [af F + K (c_k x_m / c_m - u_c - beta v_c)] - x_m / c_m (row 2 of P is
@@ -667,7 +716,6 @@ class CatenaryDynamics:
         rhs = self.K @ P[2]
         if x0.size:
             self._add_loads(rhs, x0, af * f0)
-        n_l = int(loaded.sum())
         if op.W is None:
             cols = np.empty((self.n_dofs, 1 + n_l), order="F")
             cols[:, 0] = rhs
@@ -677,17 +725,98 @@ class CatenaryDynamics:
         else:  # the unit loads' responses from the precomputed S^-1 e_j: one solve, not 1 + P
             Y = np.empty((self.n_dofs, 1 + n_l), order="F")
             Y[:, 0] = op.lu.solve(rhs, overwrite=True)  # rhs is this step's own
-            e, coef = self._locate(x1 if n_l == x1.size else x1[loaded])
-            jj = self._cw_col[e]
-            w = np.where(jj >= 0, (1.0 - af) * coef, 0.0)
-            for k in range(n_l):
-                Y[:, k + 1] = op.W.cols(np.maximum(jj[k], 0)) @ w[k]
+            self._unit_columns(op, x1, loaded, n_l, Y)
         Y[:, 0] -= P[3]
         out = (P, Y)
         # keyed by the state (identity, or equal motion after a rollback: a master's trial steps
         # of one step from a restored state then cost no new solve)
         self._base = (st, key, out)
         return out
+
+    def _fe_predict_one(self, st, op: _Operator, dt: float, x1, f0, x0) -> Prediction:
+        """`predict` of one load that may carry force, with the compiled kernels: the free solve
+        (`_base_solve` without the load's column, fe_free) and the rest (the load's unit
+        response, the slack droppers' Woodbury correction, the values at the load, the droppers'
+        elongations) as one call (modal_numba.fe_predict_one): the numbers of the numpy path to
+        round-off."""
+        P, Y0 = self._base_solve(st, op, dt, x0, x1, f0, self._one_off)
+        if st.slack.any():
+            sidx, Zs, inv_small, BtZs = self._slack_tables(op, st.slack)
+        else:
+            if self._fe_no_slack is None:
+                self._fe_no_slack = (np.zeros(0, np.int64), np.zeros((self.n_dofs, 0), order="F"),
+                                     np.zeros((0, 0)), np.zeros((0, 0)))
+            sidx, Zs, inv_small, BtZs = self._fe_no_slack
+        e, coef = self._locate(x1)
+        k = int(e[0])
+        Wc, valid = self._unit_at(op, k)
+        D = self.k_d.size
+        Y = np.empty((self.n_dofs, 2), order="F")
+        out, bt_free, bt_Za = np.empty(4), np.empty(D), np.empty((D, 1))
+        modal_kernels.fe_predict_one(P, Y0[:, 0], Wc, valid, 1.0 - self.af, sidx, Zs, inv_small,
+                                     BtZs, self.N0, self.k_d, self._b_idx, self._b_val,
+                                     self._cw_red[k], coef[0], self._cw_q[k],
+                                     self.nb * dt * dt, self.gamma * dt, Y, out, bt_free, bt_Za)
+        return Prediction(dt=dt, x1=x1, w_free=out[0:1], v_free=out[1:2],
+                          G=out[2:3].reshape(1, 1), H=out[3:4].reshape(1, 1),
+                          _parts=(st, P, None, Y[:, 0], Y[:, 1:], x1, bt_free, bt_Za))
+
+    def _unit_at(self, op: _Operator, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """(S^-1 e_j of the contact-wire element k's four vertical DOFs (n, 4), which of them
+        are free), kept per element: a view of the precomputed responses where the DOFs are
+        consecutive (solved first where they are made lazily)."""
+        hit = op.unit_cols.get(k)
+        if hit is None:
+            jj = self._cw_col[k]
+            hit = (np.asfortranarray(op.W.cols(np.maximum(jj, 0))), jj >= 0)
+            op.unit_cols[k] = hit
+        return hit
+
+    def _fe_commit_one(self, pred: Prediction, f1: np.ndarray, force: bool) -> bool:
+        """`commit` of one load with the compiled kernels: the slack test and the end motion as
+        one call (modal_numba.fe_commit_one)."""
+        st, P, _, a0, Za, x1, bt_free, bt_Za = pred._parts
+        dt = pred.dt
+        slack = np.empty(self.k_d.size, bool)
+        X = np.empty((3, self.n_dofs))
+        if not modal_kernels.fe_commit_one(bt_free, bt_Za, f1, self.k_d, self.N0, st.slack,
+                                           bool(force), P, np.ascontiguousarray(a0), Za,
+                                           self.nb * dt * dt, self.gamma * dt, slack, X):
+            self._state = replace(st, slack=slack)
+            return False
+        self._state = self._next_state(st, dt, X[0], X[1], X[2], slack, x1, f1)
+        self._last = (x1, f1)
+        return True
+
+    def _unit_columns(self, op: _Operator, x1, loaded, n_l: int, Y: np.ndarray) -> None:
+        """Y[:, 1:] = the loaded loads' unit responses at x1, from the precomputed S^-1 e_j."""
+        e, coef = self._locate(x1 if n_l == x1.size else x1[loaded])
+        jj = self._cw_col[e]
+        w = np.where(jj >= 0, (1.0 - self.af) * coef, 0.0)
+        for k in range(n_l):
+            Y[:, k + 1] = op.W.cols(np.maximum(jj[k], 0)) @ w[k]
+
+    def _kernels_loaded(self) -> bool:
+        """Whether the compiled kernels are used: switched on and loaded (now, at the first
+        use: the set `_KERNELS`, fe_numba.py here, modal_numba.py for the modal model), else
+        (modal_kernels.load says why) the numpy step from here on."""
+        if self.use_kernels and not modal_kernels.load(self._KERNELS):
+            self.use_kernels = False
+        return self.use_kernels
+
+    def _band_K(self, op: _Operator) -> np.ndarray | None:
+        """K in row band storage of S's half bandwidth (modal_numba.fe_free), made once; None
+        where K reaches outside S's band (then numpy's product)."""
+        kd = op.lu.band.shape[0] - 1
+        if self._Kr is None or self._Kr[0] != kd:
+            K = self.K.tocoo()
+            off = K.col - K.row
+            Kr = None
+            if not off.size or np.abs(off).max() <= kd:
+                Kr = np.zeros((self.n_dofs, 2 * kd + 1))
+                np.add.at(Kr, (K.row, kd + off), K.data)
+            self._Kr = (kd, Kr)
+        return self._Kr[1]
 
     def commit(self, pred: Prediction, f1, force: bool = False) -> bool:
         """Take the predicted step with end forces f1. Returns False (and leaves the state as it
@@ -698,6 +827,8 @@ class CatenaryDynamics:
         if st is not self._state:
             raise DynamicsError("commit() of a prediction made from another state")
         f1 = np.atleast_1d(np.asarray(f1, float))
+        if f1.size == 1 and self._kernels_loaded():
+            return self._fe_commit_one(pred, f1, force)
         slack = self._slack_after(pred, f1)
         x1, dt = pred._parts[5], pred.dt
         if not force and slack.tobytes() != st.slack.tobytes():
@@ -733,6 +864,10 @@ class CatenaryDynamics:
         P, a0, Za = pred._parts[1], pred._parts[3], pred._parts[4]
         dt, b, g = pred.dt, self.nb, self.gamma
         X = np.empty((3, self.n_dofs))
+        if self._kernels_loaded():
+            modal_kernels.fe_end(P, np.ascontiguousarray(a0), Za if Za.flags.f_contiguous
+                                 else np.ascontiguousarray(Za), f1, b * dt * dt, g * dt, X)
+            return X[0], X[1], X[2]
         u1, v1, a1 = X
         np.dot(Za, f1, out=a1)
         a1 += a0

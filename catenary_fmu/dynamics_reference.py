@@ -18,6 +18,10 @@ from .dynamics import CatenaryDynamics, Prediction, _same_motion
 class ReferenceCatenaryDynamics(CatenaryDynamics):
     """`CatenaryDynamics` stepped with the algorithm of commit cd6d264."""
 
+    def _kernels_loaded(self) -> bool:
+        """Never: the reference steps with numpy and LAPACK only (no compiled kernels)."""
+        return False
+
     def predict(self, dt: float, x1, f0, x0=None, loaded=None) -> Prediction:
         """One integration step's response to its end forces, with the loads going from x0 (the
         last positions if None) with forces f0 to x1 with forces f1 still unknown. `loaded`

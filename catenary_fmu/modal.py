@@ -145,6 +145,7 @@ class _At:
 
 class ModalCatenaryDynamics(CatenaryDynamics):
     """`CatenaryDynamics` with the modes of (K, M) below `cutoff_hz` as its coordinates."""
+    _KERNELS = "modal"
 
     def __init__(self, setup: DynamicSetup, options: DynamicsOptions = DynamicsOptions(),
                  cutoff_hz: float = 120.0, use_cache: bool = True):
@@ -926,12 +927,6 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         norms = np.sqrt(np.add.reduceat(uf * uf, self._bt32_starts))  # ||u_k|| per block
         return _FreeElongations((self.BmT32 @ uf.astype(np.float32)).astype(np.float64), uf,
                                 self._bt32_bound @ norms)
-
-    def _kernels_loaded(self) -> None:
-        """With the kernels switched on, they are loaded now (set-up), or the numpy step is
-        taken where they cannot be (modal_kernels.load says why)."""
-        if self.use_kernels and not modal_kernels.load():
-            self.use_kernels = False
 
     def _step_tables(self, dt: float) -> "_StepTables":
         self._kernels_loaded()

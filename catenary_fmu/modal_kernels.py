@@ -1,13 +1,18 @@
-"""Compiled kernels of the modal catenary's step (modal.py): with numba installed (a dependency
-of the package; the Python that hosts an FMU may lack it) the step runs as a few compiled
+"""Compiled kernels of the catenary's step: with numba installed (a dependency of the package;
+the Python that hosts an FMU may lack it) the modal step (modal.py) runs as a few compiled
 kernels (position tables, free step, the droppers' float32 slack-test pass, the slack
 correction, the slack test, the commit with the steady arms' uplift; for one load the first
 four as one call, predict_one, and the last two as another, commit_one) instead of numpy
-calls; the numpy step gives the same numbers to round-off (tests/test_modal_step.py runs both
-against the reference).
+calls, and the finite-element step (dynamics.py: the full model and the moving window's) its
+free solve as one kernel (the predictors, K u in band storage, the banded Cholesky solve:
+fe_free), for one load the rest of its prediction as another (fe_predict_one) and its commit
+as a third (fe_commit_one; more loads: the end motion, fe_end); the numpy step gives the same
+numbers to round-off (tests/test_modal_step.py and tests/test_dynamics.py run both against the
+references).
 
 When they are used (`enabled()`, read when a model is made): whenever numba is installed,
-unless OCL_COSIM_NUMBA is 0 (off, no, false). They cost ~0.4 s in each process at the first
+unless OCL_COSIM_NUMBA is 0 (off, no, false); the finite-element step also needs the unit
+loads' responses precomputed (`DynamicsOptions.load_response_budget_mb`). They cost ~0.4 s in each process at the first
 modal step (numba's import and typing context, the compiled code from the cache) and save a
 quarter to a third of a step: EN 50318 300 km/h through the FMUs, run.json's stepping 1.62 s
 with the numpy step, 1.25 s with them, the whole command 3.5 s either way; the seed study's
@@ -47,53 +52,61 @@ def enabled() -> bool:
 
 KERNELS = ("free_step", "elongations", "position", "predict_one", "slack_step", "slack_test",
            "commit_step", "commit_one", "uplift")
+FE_KERNELS = ("fe_free", "fe_end", "fe_predict_one", "fe_commit_one")
+# each set: (its source module, its kernels, what it is for, its first compilation's time)
+_SETS = {"modal": ("modal_numba", KERNELS, "the modal step's", "about 8 s"),
+         "fe": ("fe_numba", FE_KERNELS, "the finite-element step's", "about 4 s")}
 
 
-_LOADED: dict = {}  # "state": True once loaded, or why they could not be
+_LOADED: dict = {}  # per set: True once loaded, or why they could not be
 
 
-def load() -> bool:
-    """The kernels loaded (modal_numba.py, every kernel's compiled code warmed: `warm`), once
-    per process: True when they can be used. Where numba is installed but they cannot be loaded
-    (a broken numba or llvmlite, a compiler error), False, said once in the progress log: the
-    model then takes the numpy step (the same numbers to round-off) instead of failing."""
-    if "state" not in _LOADED:
+def load(which: str = "modal") -> bool:
+    """The kernels of a set ("modal": modal_numba.py; "fe": fe_numba.py) loaded, every kernel's
+    compiled code warmed (`warm`), once per process: True when they can be used. Where numba is
+    installed but they cannot be loaded (a broken numba or llvmlite, a compiler error), False,
+    said once in the progress log: the model then takes the numpy step (the same numbers to
+    round-off) instead of failing."""
+    if which not in _LOADED:
+        module, names, what, _ = _SETS[which]
         try:
-            kernels = _load_kernels()
+            kernels = _load_kernels(which)
             kernels.warm()  # every kernel's code loaded (or compiled) now, in the set-up
-            for k in KERNELS:
+            for k in names:
                 globals()[k] = getattr(kernels, k)
-            _LOADED["state"] = True
+            _LOADED[which] = True
         except Exception as exc:  # noqa: BLE001 - any failure: the numpy step instead
-            _LOADED["state"] = f"{type(exc).__name__}: {exc}"
+            _LOADED[which] = f"{type(exc).__name__}: {exc}"
             logging.getLogger(PROGRESS_LOGGER).warning(
-                "catenary: numba is installed but the modal step's compiled kernels could not "
-                "be loaded (%s); the numpy step runs instead (the same results to round-off, "
-                "slower; OCL_COSIM_NUMBA=0 skips the attempt)", _LOADED["state"])
-    return _LOADED["state"] is True
+                "catenary: numba is installed but %s compiled kernels could not be loaded (%s); "
+                "the numpy step runs instead (the same results to round-off, slower; "
+                "OCL_COSIM_NUMBA=0 skips the attempt)", what, _LOADED[which])
+    return _LOADED[which] is True
 
 
 def __getattr__(name: str):
-    """The compiled kernels (modal_numba.py), loaded on first use."""
-    if name in KERNELS and INSTALLED:
-        if not load():
-            raise RuntimeError(f"the modal kernels could not be loaded: {_LOADED['state']}")
-        return globals()[name]
+    """The compiled kernels (modal_numba.py, fe_numba.py), loaded on first use."""
+    for which, (_, names, what, _) in _SETS.items():
+        if name in names and INSTALLED:
+            if not load(which):
+                raise RuntimeError(f"{what} kernels could not be loaded: {_LOADED[which]}")
+            return globals()[name]
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def _load_kernels():
-    """modal_numba.py, imported from a copy in the machine's cache (`cache.cache_root()`,
-    kernels/ocl_modal_numba_<sha256 of the source>.py) so that numba's on-disk cache of the
+def _load_kernels(which: str = "modal"):
+    """A set's module (modal_numba.py, fe_numba.py), imported from a copy in the machine's cache
+    (`cache.cache_root()`, kernels/ocl_<module>_<sha256 of the source>.py) so that numba's on-disk cache of the
     compiled kernels, kept beside the source it was compiled from, serves every later process:
     an FMU's copy of the package is unpacked into a new folder each time, where numba would
     compile again (~10 s). Without a usable cache folder, the bundled module itself."""
-    source = Path(__file__).with_name("modal_numba.py")
+    module_name, _, what, takes = _SETS[which]
+    source = Path(__file__).with_name(f"{module_name}.py")
     root = cache_root()
     if root is not None:
         try:
             text = source.read_bytes()
-            name = f"ocl_modal_numba_{hashlib.sha256(text).hexdigest()[:16]}"
+            name = f"ocl_{module_name}_{hashlib.sha256(text).hexdigest()[:16]}"
             if name in sys.modules:
                 return sys.modules[name]
             target = root / "kernels" / f"{name}.py"
@@ -103,8 +116,8 @@ def _load_kernels():
                 partial.write_bytes(text)
                 os.replace(partial, target)
                 logging.getLogger(PROGRESS_LOGGER).info(
-                    "catenary: compiling the modal step's kernels (about 8 s, once per machine "
-                    "and version; kept in %s)", target.parent)
+                    "catenary: compiling %s kernels (%s, once per machine and version; kept "
+                    "in %s)", what, takes, target.parent)
             spec = importlib.util.spec_from_file_location(name, target)
             module = importlib.util.module_from_spec(spec)
             sys.modules[name] = module
@@ -116,4 +129,4 @@ def _load_kernels():
             return module
         except OSError:  # a cache folder that cannot be written: compile in place
             pass
-    return importlib.import_module(__name__.rsplit(".", 1)[0] + ".modal_numba")
+    return importlib.import_module(f"{__name__.rsplit('.', 1)[0]}.{module_name}")

@@ -124,7 +124,7 @@ def test_a_shipped_run_is_the_same_scenario_without_any_file_of_the_client(tmp_p
     from vendor_min_fmu import NO_COMPILER, build_min_vendor_fmu
 
     client = tmp_path / "client"
-    sweep = write_sweep(client, '"run.speed_km_h" = [250.0]')
+    write_sweep(client, '"run.speed_km_h" = [250.0]')
     if build_min_vendor_fmu(client / "vendors") is None:
         pytest.skip(NO_COMPILER)
     base = client / "scenarios" / "base.toml"

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from catenary_fmu import modal_kernels
 from catenary_fmu.catenary import MeshOptions
 from catenary_fmu.dynamics import CatenaryDynamics, DynamicsOptions, DynamicSetup
 from catenary_fmu.line import load_line
@@ -169,15 +170,22 @@ def test_predict_is_the_affine_response_of_step(en50318):
     np.testing.assert_allclose(a.get_state().u, b.get_state().u, rtol=1e-12, atol=1e-15)
 
 
+KERNELS = [False, True] if modal_kernels.INSTALLED else [False]
+
+
+@pytest.mark.parametrize("kernels", KERNELS)
 @pytest.mark.parametrize("budget_mb", [0.0, 512.0])
-def test_a_step_satisfies_the_generalised_alpha_balance(en50318, budget_mb):
+def test_a_step_satisfies_the_generalised_alpha_balance(en50318, budget_mb, kernels):
     """One step, from a moving state with two loads, against the generalised-alpha equations as
     written (Chung & Hulbert 1993): (1-a_m) M a1 + a_m M a0 + C [(1-a_f) v1 + a_f v0] +
     K [(1-a_f) u1 + a_f u0] = (1-a_f) F1 + a_f F0 with Newmark's u1, v1. The step itself uses
     one sparse product (M written through S) and, within the memory budget, the precomputed
-    responses to unit loads instead of a solve per load: both paths must satisfy it."""
+    responses to unit loads instead of a solve per load; with numba, the free solve and the end
+    motion as compiled kernels (the unit loads' budget is their condition): every path must
+    satisfy it."""
     dyn = CatenaryDynamics.from_statics(en50318, DynamicsOptions(rho_inf=0.8,
                                                                  load_response_budget_mb=budget_mb))
+    dyn.use_kernels = kernels
     assert (dyn.operator(1e-3).W is None) == (budget_mb == 0.0)
     x = np.array([30.0, 95.5])
     dyn.initialize(x, [110.0, 100.0])
@@ -200,18 +208,24 @@ def test_a_step_satisfies_the_generalised_alpha_balance(en50318, budget_mb):
     rhs = (1 - af) * dyn.load_vector(x1, f1) + af * dyn.load_vector(x0, f0)
     scale = np.abs(M @ s1.a).max() + np.abs(K @ s1.u).max()
     assert np.abs(lhs - rhs).max() < 1e-9 * scale
+    # the path asked for is the path taken: the compiled free solve needs the unit loads'
+    # responses (K's band is made at its first use), the numpy one never makes it
+    assert (dyn._Kr is not None) == (kernels and budget_mb > 0.0)
 
 
-def test_the_step_is_the_reference_step_to_round_off(en50318):
+@pytest.mark.parametrize("kernels", KERNELS)
+def test_the_step_is_the_reference_step_to_round_off(en50318, kernels):
     """The step of dynamics.py (one sparse product, precomputed unit-load responses, slack
-    tables cached per set, the state as one block) against the step it replaced
-    (dynamics_reference.py, commit cd6d264): two pantograph loads with a varying force that
-    slackens droppers, 400 steps of the active-set loop a driver runs, with a rollback."""
+    tables cached per set, the state as one block; with numba the free solve and the end motion
+    compiled) against the step it replaced (dynamics_reference.py, commit cd6d264): two
+    pantograph loads with a varying force that slackens droppers, 400 steps of the active-set
+    loop a driver runs, with a rollback."""
     from catenary_fmu.dynamics_reference import ReferenceCatenaryDynamics
 
     cores = [CatenaryDynamics.from_statics(en50318),
              ReferenceCatenaryDynamics.from_statics(en50318,
                                                     DynamicsOptions(load_response_budget_mb=0.0))]
+    cores[0].use_kernels = kernels
     out = []
     for cat in cores:
         x = np.array([100.0, 140.0])
@@ -238,6 +252,74 @@ def test_the_step_is_the_reference_step_to_round_off(en50318):
     np.testing.assert_allclose(s_new.u, s_ref.u, rtol=0, atol=1e-12)
     np.testing.assert_allclose(s_new.a, s_ref.a, rtol=0, atol=1e-7 * np.abs(s_ref.a).max())
     np.testing.assert_allclose(up_new, up_ref, rtol=0, atol=1e-12)
+
+
+@pytest.mark.skipif(not modal_kernels.INSTALLED, reason="numba is not installed")
+def test_one_loads_compiled_step_is_the_numpy_step_to_round_off(en50318):
+    """One load (every one-pantograph run): with the kernels its prediction and commit are one
+    compiled call each (dynamics.py _fe_predict_one / _fe_commit_one, the slack droppers'
+    Woodbury correction inside); against the numpy step through a force that slackens droppers,
+    the active-set retries, a rollback and a step of a load that carries no force."""
+    cores = [CatenaryDynamics.from_statics(en50318) for _ in range(2)]
+    cores[1].use_kernels = False
+    out = []
+    for cat in cores:
+        x, f = np.array([100.0]), np.array([120.0])
+        cat.initialize(x, f)
+        slack, retries, heights, G = 0, 0, [], []
+        for i in range(400):
+            if i == 200:
+                saved = cat.get_state()
+            if i == 250:
+                cat.set_state(saved)
+            x1 = x + 300 / 3.6 * 1e-3
+            f1 = np.array([150.0 + 120.0 * math.sin(2 * math.pi * 4.0 * i * 1e-3)])
+            for k in range(8):
+                pred = cat.predict(1e-3, x1, f, x)
+                if cat.commit(pred, f1, force=k == 7):
+                    break
+                retries += 1
+            slack += int(cat.slack.sum())
+            heights.append(cat.wire_height(x1))
+            G.append(pred.G[0, 0])
+            x, f = x1, f1
+        free = cat.predict(1e-3, x + 0.08, [0.0], x, loaded=[False])  # no compliance column
+        assert free.G.shape == (1, 1) and free.G[0, 0] == 0.0
+        assert cat.commit(free, [0.0])
+        out.append((np.array(heights), np.array(G), cat.get_state(), slack, retries,
+                    cat.support_uplift()))
+    (h_k, G_k, s_k, n_k, r_k, up_k), (h_n, G_n, s_n, n_n, r_n, up_n) = out
+    assert cores[0]._Kr is not None and cores[1]._Kr is None  # each took the path asked for
+    assert n_n > 50 and r_n > 5 and (n_k, r_k) == (n_n, r_n)  # the same slack droppers
+    np.testing.assert_allclose(h_k, h_n, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(G_k, G_n, rtol=1e-12)
+    np.testing.assert_allclose(s_k.u, s_n.u, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(s_k.a, s_n.a, rtol=0, atol=1e-7 * np.abs(s_n.a).max())
+    np.testing.assert_array_equal(s_k.slack, s_n.slack)
+    np.testing.assert_allclose(up_k, up_n, rtol=0, atol=1e-12)
+
+
+@pytest.mark.skipif(not modal_kernels.INSTALLED, reason="numba is not installed")
+def test_the_compiled_fe_step_compiles_nothing_while_stepping(en50318):
+    """The set-up warms every kernel of the finite-element step (fe_numba.warm) in the layouts
+    the step passes: one load, then two, through slack droppers (one, then several at once),
+    need no further compiled signature (one compiled inside a run costs it a second or more)."""
+    dyn = CatenaryDynamics.from_statics(en50318)
+    assert dyn._kernels_loaded()
+    count = {k: len(getattr(modal_kernels, k).signatures) for k in modal_kernels.FE_KERNELS}
+    most = 0
+    for x0 in ((100.0,), (100.0, 140.0)):
+        x = np.array(x0)
+        f = np.full(x.size, 120.0)
+        dyn.initialize(x, f)
+        for i in range(300):
+            f1 = np.full(x.size, 150.0 + 140.0 * math.sin(2 * math.pi * 4.0 * i * 1e-3))
+            dyn.step(1e-3, x, x + 0.0833, f, f1)
+            most = max(most, int(dyn.slack.sum()))
+            x, f = x + 0.0833, f1
+    assert most >= 2  # several droppers slack at once: the Woodbury columns in F order
+    assert {k: len(getattr(modal_kernels, k).signatures)
+            for k in modal_kernels.FE_KERNELS} == count
 
 
 def test_a_process_keeps_form_found_lines_as_copies():

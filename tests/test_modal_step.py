@@ -364,7 +364,7 @@ def _run_states(dyn, n=400, x0=(40.0, 80.0), speed=83.3):
 def test_kernels_that_cannot_be_loaded_leave_the_numpy_step(statics, monkeypatch):
     """numba installed but its kernels not loadable (a broken llvmlite, say): a model that asked
     for them takes the numpy step, with the numpy step's numbers, and says so once."""
-    def broken():
+    def broken(which):
         raise ImportError("llvmlite is broken here")
 
     monkeypatch.setattr(modal_kernels, "_LOADED", {})
