@@ -270,7 +270,7 @@ class _Operator:
     W: _Columns | None = None
     slack_tables: dict = field(default_factory=dict)  # per slack set: see _slack_tables
     Zc: _Columns | None = None  # S^-1 b_d column by column (lazy models; Z, BtZ then None)
-    unit_cols: dict = field(default_factory=dict)  # per contact-wire element: see _unit_at
+    units_ready: set = field(default_factory=set)  # contact-wire elements with W's columns
 
 
 @dataclass(frozen=True)
@@ -394,12 +394,12 @@ class CatenaryDynamics:
         self.use_kernels = modal_kernels.enabled()
         self._Kr = None  # K in row band storage (_band_K)
         self._no_loads = (np.zeros(0, np.int64), np.zeros(0))
-        # one load's compiled step (_fe_predict_one): the static heights of each contact-wire
+        # the compiled prediction (_fe_predict): the static heights of each contact-wire
         # element's DOFs, the slack tables of no slack dropper (made at its first use), the
-        # free solve's loads marked as not loaded (no unit-load column)
+        # free solve's loads marked as not loaded (no unit-load column) per number of loads
         self._cw_q = setup.q[self._cw_full]
         self._fe_no_slack = None
-        self._one_off = np.zeros(1, bool)
+        self._fe_off: dict[int, np.ndarray] = {}
 
     @classmethod
     def from_statics(cls, statics: CatenaryStatics,
@@ -622,9 +622,9 @@ class CatenaryDynamics:
         get no compliance column (saves a solve each) and must end the step with zero force."""
         st, x1, f0, x0 = self._step_inputs(dt, x1, f0, x0)
         op = self.operator(dt)
-        if (x1.size == 1 and (loaded is None or loaded[0]) and op.W is not None
+        if ((loaded is None or np.all(loaded)) and x1.size and op.W is not None
                 and self._kernels_loaded() and self._band_K(op) is not None):
-            return self._fe_predict_one(st, op, dt, x1, f0, x0)
+            return self._fe_predict(st, op, dt, x1, f0, x0)
         g, b = self.gamma, self.nb
         loaded = np.ones(x1.size, bool) if loaded is None else np.asarray(loaded, bool)
         P4, Y0 = self._base_solve(st, op, dt, x0, x1, f0, loaded)
@@ -733,13 +733,17 @@ class CatenaryDynamics:
         self._base = (st, key, out)
         return out
 
-    def _fe_predict_one(self, st, op: _Operator, dt: float, x1, f0, x0) -> Prediction:
-        """`predict` of one load that may carry force, with the compiled kernels: the free solve
-        (`_base_solve` without the load's column, fe_free) and the rest (the load's unit
-        response, the slack droppers' Woodbury correction, the values at the load, the droppers'
-        elongations) as one call (modal_numba.fe_predict_one): the numbers of the numpy path to
-        round-off."""
-        P, Y0 = self._base_solve(st, op, dt, x0, x1, f0, self._one_off)
+    def _fe_predict(self, st, op: _Operator, dt: float, x1, f0, x0) -> Prediction:
+        """`predict` of loads that all may carry force, with the compiled kernels: the free solve
+        (`_base_solve` without the loads' columns, fe_free) and the rest (the loads' unit
+        responses, the slack droppers' Woodbury correction, the values at the loads, the
+        droppers' elongations) as one call (fe_numba.fe_predict): the numbers of the numpy path
+        to round-off."""
+        L = x1.size
+        off = self._fe_off.get(L)
+        if off is None:
+            off = self._fe_off[L] = np.zeros(L, bool)
+        P, Y0 = self._base_solve(st, op, dt, x0, x1, f0, off)
         if st.slack.any():
             sidx, Zs, inv_small, BtZs = self._slack_tables(op, st.slack)
         else:
@@ -748,40 +752,32 @@ class CatenaryDynamics:
                                      np.zeros((0, 0)), np.zeros((0, 0)))
             sidx, Zs, inv_small, BtZs = self._fe_no_slack
         e, coef = self._locate(x1)
-        k = int(e[0])
-        Wc, valid = self._unit_at(op, k)
+        for k in e.tolist():  # a lazy model's unit-load responses solved where its loads go
+            if k not in op.units_ready:
+                op.W.cols(np.maximum(self._cw_col[k], 0))
+                op.units_ready.add(k)
         D = self.k_d.size
-        Y = np.empty((self.n_dofs, 2), order="F")
-        out, bt_free, bt_Za = np.empty(4), np.empty(D), np.empty((D, 1))
-        modal_kernels.fe_predict_one(P, Y0[:, 0], Wc, valid, 1.0 - self.af, sidx, Zs, inv_small,
-                                     BtZs, self.N0, self.k_d, self._b_idx, self._b_val,
-                                     self._cw_red[k], coef[0], self._cw_q[k],
-                                     self.nb * dt * dt, self.gamma * dt, Y, out, bt_free, bt_Za)
-        return Prediction(dt=dt, x1=x1, w_free=out[0:1], v_free=out[1:2],
-                          G=out[2:3].reshape(1, 1), H=out[3:4].reshape(1, 1),
+        Y = np.empty((self.n_dofs, 1 + L), order="F")
+        w_free, v_free, G, H = np.empty(L), np.empty(L), np.empty((L, L)), np.empty((L, L))
+        bt_free, bt_Za = np.empty(D), np.empty((D, L))
+        modal_kernels.fe_predict(P, Y0[:, 0], op.W.A, self._cw_col[e], 1.0 - self.af, sidx, Zs,
+                                 inv_small, BtZs, self.N0, self.k_d, self._b_idx, self._b_val,
+                                 self._cw_red[e], coef, self._cw_q[e], self.nb * dt * dt,
+                                 self.gamma * dt, Y, w_free, v_free, G, H, bt_free, bt_Za)
+        return Prediction(dt=dt, x1=x1, w_free=w_free, v_free=v_free, G=G, H=H,
                           _parts=(st, P, None, Y[:, 0], Y[:, 1:], x1, bt_free, bt_Za))
 
-    def _unit_at(self, op: _Operator, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """(S^-1 e_j of the contact-wire element k's four vertical DOFs (n, 4), which of them
-        are free), kept per element: a view of the precomputed responses where the DOFs are
-        consecutive (solved first where they are made lazily)."""
-        hit = op.unit_cols.get(k)
-        if hit is None:
-            jj = self._cw_col[k]
-            hit = (np.asfortranarray(op.W.cols(np.maximum(jj, 0))), jj >= 0)
-            op.unit_cols[k] = hit
-        return hit
-
-    def _fe_commit_one(self, pred: Prediction, f1: np.ndarray, force: bool) -> bool:
-        """`commit` of one load with the compiled kernels: the slack test and the end motion as
-        one call (modal_numba.fe_commit_one)."""
+    def _fe_commit(self, pred: Prediction, f1: np.ndarray, force: bool) -> bool:
+        """`commit` with the compiled kernels: the slack test and the end motion as one call
+        (fe_numba.fe_commit), for a prediction of either path."""
         st, P, _, a0, Za, x1, bt_free, bt_Za = pred._parts
         dt = pred.dt
         slack = np.empty(self.k_d.size, bool)
         X = np.empty((3, self.n_dofs))
-        if not modal_kernels.fe_commit_one(bt_free, bt_Za, f1, self.k_d, self.N0, st.slack,
-                                           bool(force), P, np.ascontiguousarray(a0), Za,
-                                           self.nb * dt * dt, self.gamma * dt, slack, X):
+        if not modal_kernels.fe_commit(bt_free, bt_Za, f1, self.k_d, self.N0, st.slack,
+                                       bool(force), P, np.ascontiguousarray(a0),
+                                       Za if Za.flags.f_contiguous else np.ascontiguousarray(Za),
+                                       self.nb * dt * dt, self.gamma * dt, slack, X):
             self._state = replace(st, slack=slack)
             return False
         self._state = self._next_state(st, dt, X[0], X[1], X[2], slack, x1, f1)
@@ -827,8 +823,8 @@ class CatenaryDynamics:
         if st is not self._state:
             raise DynamicsError("commit() of a prediction made from another state")
         f1 = np.atleast_1d(np.asarray(f1, float))
-        if f1.size == 1 and self._kernels_loaded():
-            return self._fe_commit_one(pred, f1, force)
+        if self._kernels_loaded():
+            return self._fe_commit(pred, f1, force)
         slack = self._slack_after(pred, f1)
         x1, dt = pred._parts[5], pred.dt
         if not force and slack.tobytes() != st.slack.tobytes():
@@ -864,10 +860,6 @@ class CatenaryDynamics:
         P, a0, Za = pred._parts[1], pred._parts[3], pred._parts[4]
         dt, b, g = pred.dt, self.nb, self.gamma
         X = np.empty((3, self.n_dofs))
-        if self._kernels_loaded():
-            modal_kernels.fe_end(P, np.ascontiguousarray(a0), Za if Za.flags.f_contiguous
-                                 else np.ascontiguousarray(Za), f1, b * dt * dt, g * dt, X)
-            return X[0], X[1], X[2]
         u1, v1, a1 = X
         np.dot(Za, f1, out=a1)
         a1 += a0

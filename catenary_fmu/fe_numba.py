@@ -84,86 +84,93 @@ def _fe_bt(bidx, bval, V, c, d):
     return t
 
 @_jit
-def fe_predict_one(P, y0, Wc, wmask, c1af, sidx, Zs, Wsm, BtZs, N0, k_d, bidx, bval, idx,
-                   coef, qv, bdt2, gdt, Y, out, bt_free, bt_Za):
-    """One load's prediction of the finite-element step (dynamics.py `_fe_predict_one`) from
-    the step's free solve (P and y0 = a0 of `_base_solve`): Y (n, 2) = [a0, the load's unit
-    response Wc @ ((1 - a_f) coef, 0 where not wmask)] and, with slack droppers sidx, their
-    Woodbury correction Y += Zs [C + Wsm (B_s^T Y + BtZs C)], C = [N0_s + k_s b_s.u_c, 0]; the
-    wire's free height and velocity and the compliances at the load (out = [w_free, v_free, G,
-    H]; element rows idx, -1 fixed, Hermite weights coef, static heights qv); every dropper's
-    free elongation and its rate per newton (bt_free, bt_Za[:, 0])."""
-    n, s = y0.size, sidx.size
-    w0 = c1af * coef[0] if wmask[0] else 0.0
-    w1 = c1af * coef[1] if wmask[1] else 0.0
-    w2 = c1af * coef[2] if wmask[2] else 0.0
-    w3 = c1af * coef[3] if wmask[3] else 0.0
+def fe_predict(P, y0, WA, jj, c1af, sidx, Zs, Wsm, BtZs, N0, k_d, bidx, bval, idx, coef, qv,
+               bdt2, gdt, Y, w_free, v_free, G, H, bt_free, bt_Za):
+    """The prediction of the finite-element step for loads that all may carry force
+    (dynamics.py `_fe_predict`) from the step's free solve (P and y0 = a0 of `_base_solve`):
+    Y (n, 1 + L) = [a0, each load's unit response (the columns jj of the precomputed S^-1 e_j,
+    WA, weighted (1 - a_f) coef; jj -1: a fixed DOF, none)] and, with slack droppers sidx, their
+    Woodbury correction Y += Zs [C + Wsm (B_s^T Y + BtZs C)], C = [N0_s + k_s b_s.u_c, 0...];
+    the wire's free height and velocity at the loads and their compliances (element rows idx,
+    -1 fixed, Hermite weights coef, static heights qv); every dropper's free elongation and its
+    rate per newton of each load (bt_free, bt_Za)."""
+    n, s, L = y0.size, sidx.size, jj.shape[0]
     for j in range(n):
         Y[j, 0] = y0[j]
-        Y[j, 1] = Wc[j, 0] * w0 + Wc[j, 1] * w1 + Wc[j, 2] * w2 + Wc[j, 3] * w3
+    for p in range(L):
+        w0 = c1af * coef[p, 0] if jj[p, 0] >= 0 else 0.0
+        w1 = c1af * coef[p, 1] if jj[p, 1] >= 0 else 0.0
+        w2 = c1af * coef[p, 2] if jj[p, 2] >= 0 else 0.0
+        w3 = c1af * coef[p, 3] if jj[p, 3] >= 0 else 0.0
+        j0, j1 = max(jj[p, 0], 0), max(jj[p, 1], 0)
+        j2, j3 = max(jj[p, 2], 0), max(jj[p, 3], 0)
+        for j in range(n):
+            Y[j, 1 + p] = WA[j, j0] * w0 + WA[j, j1] * w1 + WA[j, j2] * w2 + WA[j, j3] * w3
+    K = 1 + L
     if s:
         C0 = np.empty(s)
-        r0 = np.empty(s)
-        r1 = np.empty(s)
         for i in range(s):
             d = sidx[i]
             t = 0.0
             for k in range(bidx.shape[1]):
                 t += bval[d, k] * P[4, bidx[d, k]]
             C0[i] = N0[d] + k_d[d] * t
+        r = np.empty((s, K))
         for i in range(s):
             t = 0.0
             for l in range(s):
                 t += BtZs[i, l] * C0[l]
-            r0[i] = _fe_bt(bidx, bval, Y, 0, sidx[i]) + t
-            r1[i] = _fe_bt(bidx, bval, Y, 1, sidx[i])
-        c0 = np.empty(s)
-        c1 = np.empty(s)
+            for c in range(K):
+                r[i, c] = _fe_bt(bidx, bval, Y, c, sidx[i])
+            r[i, 0] += t
+        Cf = np.empty((s, K))
         for i in range(s):
-            t0 = C0[i]
-            t1 = 0.0
-            for l in range(s):
-                t0 += Wsm[i, l] * r0[l]
-                t1 += Wsm[i, l] * r1[l]
-            c0[i] = t0
-            c1[i] = t1
-        for j in range(n):
-            a, b = Y[j, 0], Y[j, 1]
-            for i in range(s):
-                a += Zs[j, i] * c0[i]
-                b += Zs[j, i] * c1[i]
-            Y[j, 0] = a
-            Y[j, 1] = b
-    a0 = za = u = v = 0.0
-    for a in range(4):
-        i = idx[a]
-        if i >= 0:
-            a0 += coef[a] * Y[i, 0]
-            za += coef[a] * Y[i, 1]
-            u += coef[a] * P[0, i]
-            v += coef[a] * P[1, i]
-    static = 0.0
-    for a in range(4):
-        static += coef[a] * qv[a]
-    out[0] = static + u + bdt2 * a0
-    out[1] = v + gdt * a0
-    out[2] = bdt2 * za
-    out[3] = gdt * za
+            for c in range(K):
+                t = C0[i] if c == 0 else 0.0
+                for l in range(s):
+                    t += Wsm[i, l] * r[l, c]
+                Cf[i, c] = t
+        for c in range(K):
+            for j in range(n):
+                t = Y[j, c]
+                for i in range(s):
+                    t += Zs[j, i] * Cf[i, c]
+                Y[j, c] = t
+    for p in range(L):
+        u = v = static = 0.0
+        at = np.zeros(K)
+        for a in range(4):
+            i = idx[p, a]
+            static += coef[p, a] * qv[p, a]
+            if i >= 0:
+                for c in range(K):
+                    at[c] += coef[p, a] * Y[i, c]
+                u += coef[p, a] * P[0, i]
+                v += coef[p, a] * P[1, i]
+        w_free[p] = static + u + bdt2 * at[0]
+        v_free[p] = v + gdt * at[0]
+        for q in range(L):
+            G[p, q] = bdt2 * at[1 + q]
+            H[p, q] = gdt * at[1 + q]
     for d in range(bidx.shape[0]):
         t = 0.0
         for k in range(bidx.shape[1]):
             t += bval[d, k] * P[0, bidx[d, k]]
         bt_free[d] = t + bdt2 * _fe_bt(bidx, bval, Y, 0, d)
-        bt_Za[d, 0] = bdt2 * _fe_bt(bidx, bval, Y, 1, d)
+        for q in range(L):
+            bt_Za[d, q] = bdt2 * _fe_bt(bidx, bval, Y, 1 + q, d)
 
 @_jit
-def fe_commit_one(bt_free, bt_Za, f1, k_d, N0, slack0, force, P, a0, Za, bdt2, gdt, slack, X):
-    """One load's commit of the finite-element step (dynamics.py `_commit_one`): the droppers
-    a step with end force f1 leaves slack (into slack); unless that set differs from slack0
-    (then False and no step, unless force), the step's end u, v, a into X (3, n) (`fe_end`)."""
+def fe_commit(bt_free, bt_Za, f1, k_d, N0, slack0, force, P, a0, Za, bdt2, gdt, slack, X):
+    """The commit of the finite-element step (dynamics.py `_fe_commit`): the droppers a step
+    with end forces f1 leaves slack (into slack); unless that set differs from slack0 (then
+    False and no step, unless force), the step's end u, v, a into X (3, n) (`fe_end`)."""
     same = True
     for d in range(bt_free.size):
-        sl = N0[d] + k_d[d] * (bt_free[d] + bt_Za[d, 0] * f1[0]) < 0.0
+        t = bt_free[d]
+        for q in range(f1.size):
+            t += bt_Za[d, q] * f1[q]
+        sl = N0[d] + k_d[d] * t < 0.0
         slack[d] = sl
         if sl != slack0[d]:
             same = False
@@ -181,17 +188,17 @@ def warm() -> None:
     n, kd = 30, 2
     fe_free(f64((3, n)), f64((5, 3)), f64((n, 2 * kd + 1)), np.zeros((kd + 1, n), order="F"),
             f64(n), np.zeros(4, np.int64), f64(4), f64((5, n)), f64(n))
-    for P in (1, 2):  # the loads' columns of a step's (n, 1 + P) Fortran-order solve
-        fe_end(f64((5, n)), f64(n), np.zeros((n, 1 + P), order="F")[:, 1:], f64(P), 0.0, 0.0,
-               f64((3, n)))
     D, W = 3, 4
     b_idx, b_val = np.zeros((D, W), np.int64), f64((D, W))
     for s in (0, 1, 2):  # Zs (n, s): of no, one (C layout) and more (F) slack droppers
-        fe_predict_one(f64((5, n)), f64(n), np.zeros((n, 4), order="F"), np.ones(4, np.bool_),
-                       0.0, np.zeros(s, np.int64), np.zeros((n, s), order="F"), f64((s, s)),
-                       f64((s, s)), f64(D), f64(D), b_idx, b_val, np.zeros(4, np.int64), f64(4),
-                       f64(4), 0.0, 0.0, np.zeros((n, 2), order="F"), f64(4), f64(D),
-                       f64((D, 1)))
-    fe_commit_one(f64(D), f64((D, 1)), f64(1), f64(D), f64(D), np.zeros(D, np.bool_), False,
-                  f64((5, n)), f64(n), np.zeros((n, 1), order="F"), 0.0, 0.0,
+        for L in (1, 2):  # one load, two (bt_Za, G, H and Y's columns)
+            fe_predict(f64((5, n)), f64(n), np.zeros((n, 8), order="F"),
+                       np.zeros((L, 4), np.int64), 0.0, np.zeros(s, np.int64),
+                       np.zeros((n, s), order="F"), f64((s, s)), f64((s, s)), f64(D), f64(D),
+                       b_idx, b_val, np.zeros((L, 4), np.int64), f64((L, 4)), f64((L, 4)), 0.0,
+                       0.0, np.zeros((n, 1 + L), order="F"), f64(L), f64(L), f64((L, L)),
+                       f64((L, L)), f64(D), f64((D, L)))
+    for L in (1, 2):
+        fe_commit(f64(D), f64((D, L)), f64(L), f64(D), f64(D), np.zeros(D, np.bool_), False,
+                  f64((5, n)), f64(n), np.zeros((n, 1 + L), order="F")[:, 1:], 0.0, 0.0,
                   np.zeros(D, np.bool_), f64((3, n)))

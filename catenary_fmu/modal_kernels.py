@@ -5,21 +5,23 @@ correction, the slack test, the commit with the steady arms' uplift; for one loa
 four as one call, predict_one, and the last two as another, commit_one) instead of numpy
 calls, and the finite-element step (dynamics.py: the full model and the moving window's) its
 free solve as one kernel (the predictors, K u in band storage, the banded Cholesky solve:
-fe_free), for one load the rest of its prediction as another (fe_predict_one) and its commit
-as a third (fe_commit_one; more loads: the end motion, fe_end); the numpy step gives the same
+fe_free), the rest of its prediction as another (fe_predict, with every load carrying force)
+and its commit (slack test and end motion) as a third (fe_commit); the numpy step gives the same
 numbers to round-off (tests/test_modal_step.py and tests/test_dynamics.py run both against the
 references).
 
 When they are used (`enabled()`, read when a model is made): whenever numba is installed,
-unless OCL_COSIM_NUMBA is 0 (off, no, false); the finite-element step also needs the unit
-loads' responses precomputed (`DynamicsOptions.load_response_budget_mb`). They cost ~0.4 s in each process at the first
-modal step (numba's import and typing context, the compiled code from the cache) and save a
-quarter to a third of a step: EN 50318 300 km/h through the FMUs, run.json's stepping 1.62 s
-with the numpy step, 1.25 s with them, the whole command 3.5 s either way; the seed study's
-72-run grid (modes cached, 2 workers) 61-66 s (docs/fast_catenary.md, "Cost"). Compiling them
-costs ~8 s once per machine and version of modal_numba.py (4.5 s before the one-load kernels
-of session 12): the kernels are imported from a copy of that file in the machine's cache,
-beside which numba keeps what it compiled (`_load_kernels`).
+unless OCL_COSIM_NUMBA is 0 (off, no, false); the finite-element step's prediction also needs
+the unit loads' responses precomputed (`DynamicsOptions.load_response_budget_mb`). They cost
+~0.4 s in each process at the first modal step (numba's import and typing context, the
+compiled code from the cache) and save a quarter to a third of a step: EN 50318 300 km/h
+through the FMUs, run.json's stepping 1.62 s with the numpy step, 1.25 s with them, the whole
+command 3.5 s either way; the seed study's 72-run grid (modes cached, 2 workers) 61-66 s
+(docs/fast_catenary.md, "Cost"); the finite-element ones docs/dynamics.md ("The compiled
+step"). Compiling them costs ~8 s once per machine and version of modal_numba.py (4.5 s before
+the one-load kernels of session 12), ~4 s for fe_numba.py: each set is imported from a copy
+of its file in the machine's cache, beside which numba keeps what it compiled
+(`_load_kernels`).
 
 The kernels reassociate sums (fastmath), so they differ from the numpy step by round-off only.
 """
@@ -52,7 +54,7 @@ def enabled() -> bool:
 
 KERNELS = ("free_step", "elongations", "position", "predict_one", "slack_step", "slack_test",
            "commit_step", "commit_one", "uplift")
-FE_KERNELS = ("fe_free", "fe_end", "fe_predict_one", "fe_commit_one")
+FE_KERNELS = ("fe_free", "fe_predict", "fe_commit")
 # each set: (its source module, its kernels, what it is for, its first compilation's time)
 _SETS = {"modal": ("modal_numba", KERNELS, "the modal step's", "about 8 s"),
          "fe": ("fe_numba", FE_KERNELS, "the finite-element step's", "about 4 s")}
