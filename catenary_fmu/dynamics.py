@@ -210,7 +210,7 @@ class BandedCholesky:
 
     @property
     def rdiag(self) -> np.ndarray:
-        """1 / diag(U), for the compiled solve (modal_numba.fe_free)."""
+        """1 / diag(U), for the compiled solve (fe_numba.fe_free)."""
         if self._rd is None:
             self._rd = 1.0 / self._c[-1]
         return self._rd
@@ -389,8 +389,8 @@ class CatenaryDynamics:
         self._cw_L0l = self._cw_L0.tolist()
         self._state: CatenaryState | None = None
         # the compiled kernels where they are switched on (modal_kernels.py) for the step's
-        # O(n) passes (the free solve, the end motion), else numpy and LAPACK: the same numbers
-        # to round-off
+        # O(n) passes (the free solve, the prediction, the commit: fe_numba.py), else numpy and
+        # LAPACK: the same numbers to round-off
         self.use_kernels = modal_kernels.enabled()
         self._Kr = None  # K in row band storage (_band_K)
         self._no_loads = (np.zeros(0, np.int64), np.zeros(0))
@@ -801,14 +801,14 @@ class CatenaryDynamics:
         return self.use_kernels
 
     def _band_K(self, op: _Operator) -> np.ndarray | None:
-        """K in row band storage of S's half bandwidth (modal_numba.fe_free), made once; None
-        where K reaches outside S's band (then numpy's product)."""
+        """K in row band storage of S's half bandwidth (fe_numba.fe_free), made once; None
+        where K reaches outside S's band or S is diagonal (then numpy's product)."""
         kd = op.lu.band.shape[0] - 1
         if self._Kr is None or self._Kr[0] != kd:
             K = self.K.tocoo()
             off = K.col - K.row
             Kr = None
-            if not off.size or np.abs(off).max() <= kd:
+            if kd >= 1 and (not off.size or np.abs(off).max() <= kd):
                 Kr = np.zeros((self.n_dofs, 2 * kd + 1))
                 np.add.at(Kr, (K.row, kd + off), K.data)
             self._Kr = (kd, Kr)
@@ -823,6 +823,9 @@ class CatenaryDynamics:
         if st is not self._state:
             raise DynamicsError("commit() of a prediction made from another state")
         f1 = np.atleast_1d(np.asarray(f1, float))
+        if f1.shape != pred.x1.shape:  # the compiled commit would read past the forces
+            raise DynamicsError(f"commit: expected {pred.x1.size} end force(s), one per load of "
+                                f"the prediction, got {f1.size}")
         if self._kernels_loaded():
             return self._fe_commit(pred, f1, force)
         slack = self._slack_after(pred, f1)

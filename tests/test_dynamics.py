@@ -7,7 +7,8 @@ import pytest
 
 from catenary_fmu import modal_kernels
 from catenary_fmu.catenary import MeshOptions
-from catenary_fmu.dynamics import CatenaryDynamics, DynamicsOptions, DynamicSetup
+from catenary_fmu.dynamics import (CatenaryDynamics, DynamicsError, DynamicsOptions,
+                                   DynamicSetup)
 from catenary_fmu.line import load_line
 from catenary_fmu.statics import form_find, solve_equilibrium
 from catenary_fmu.structure import DropperSet, Springs, Structure, Wire
@@ -283,6 +284,8 @@ def test_one_loads_compiled_step_is_the_numpy_step_to_round_off(en50318):
             heights.append(cat.wire_height(x1))
             G.append(pred.G[0, 0])
             x, f = x1, f1
+        with pytest.raises(DynamicsError, match="end force"):  # one per load, on either path
+            cat.commit(cat.predict(1e-3, x + 0.08, f, x), [120.0, 120.0])
         free = cat.predict(1e-3, x + 0.08, [0.0], x, loaded=[False])  # no compliance column
         assert free.G.shape == (1, 1) and free.G[0, 0] == 0.0
         assert cat.commit(free, [0.0])
