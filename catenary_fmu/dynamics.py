@@ -393,13 +393,10 @@ class CatenaryDynamics:
         # LAPACK: the same numbers to round-off
         self.use_kernels = modal_kernels.enabled()
         self._Kr = None  # K in row band storage (_band_K)
-        self._no_loads = (np.zeros(0, np.int64), np.zeros(0))
         # the compiled prediction (_fe_predict): the static heights of each contact-wire
-        # element's DOFs, the slack tables of no slack dropper (made at its first use), the
-        # free solve's loads marked as not loaded (no unit-load column) per number of loads
+        # element's DOFs, the slack tables of no slack dropper (made at its first use)
         self._cw_q = setup.q[self._cw_full]
         self._fe_no_slack = None
-        self._fe_off: dict[int, np.ndarray] = {}
 
     @classmethod
     def from_statics(cls, statics: CatenaryStatics,
@@ -463,11 +460,15 @@ class CatenaryDynamics:
         element shape functions, as a reduced vector."""
         return self._add_loads(np.zeros(self.n_dofs), x, f)
 
+    def _load_rows(self, x, f) -> tuple[np.ndarray, np.ndarray]:
+        """(reduced rows (P, 4), -1 where fixed; values (P, 4)) of the point forces f at x,
+        spread by the element shape functions."""
+        e, coef = self._locate(x)
+        return self._cw_red[e], coef * np.asarray(f, float)[:, None]
+
     def _add_loads(self, out: np.ndarray, x, f) -> np.ndarray:
         """`out` (a reduced vector) plus the point forces f at x, spread as in load_vector."""
-        e, coef = self._locate(x)
-        idx = self._cw_red[e]
-        vals = coef * np.asarray(f, float)[:, None]
+        idx, vals = self._load_rows(x, f)
         for i, v in zip(idx, vals):  # load by load (np.add.at's order): an element's DOFs differ
             if i.min() >= 0:
                 out[i] += v
@@ -622,8 +623,7 @@ class CatenaryDynamics:
         get no compliance column (saves a solve each) and must end the step with zero force."""
         st, x1, f0, x0 = self._step_inputs(dt, x1, f0, x0)
         op = self.operator(dt)
-        if ((loaded is None or np.all(loaded)) and x1.size and op.W is not None
-                and self._kernels_loaded() and self._band_K(op) is not None):
+        if (loaded is None or np.all(loaded)) and x1.size and self._fe_band(op) is not None:
             return self._fe_predict(st, op, dt, x1, f0, x0)
         g, b = self.gamma, self.nb
         loaded = np.ones(x1.size, bool) if loaded is None else np.asarray(loaded, bool)
@@ -693,40 +693,34 @@ class CatenaryDynamics:
             return cached[2]
         af = self.af
         n_l = int(loaded.sum())
-        Kr = self._band_K(op) if op.W is not None and self._kernels_loaded() else None
-        if Kr is not None:  # the same in one compiled call, the unit loads' columns as below
+        Kr = self._fe_band(op)
+        if Kr is not None:  # the same in one compiled call (fe_free)
             P = np.empty((5, self.n_dofs))
             Y = np.empty((self.n_dofs, 1 + n_l), order="F")
-            if x0.size:
-                e, coef = self._locate(x0)
-                l_idx, l_val = self._cw_red[e].ravel(), (coef * (af * f0)[:, None]).ravel()
-            else:
-                l_idx, l_val = self._no_loads
-            modal_kernels.fe_free(_motion(st), op.predictors, Kr, op.lu.band, op.lu.rdiag, l_idx,
-                                  l_val, P, Y[:, 0])
+            l_idx, l_val = self._load_rows(x0, af * f0)
+            modal_kernels.fe_free(_motion(st), op.predictors, Kr, op.lu.band, op.lu.rdiag,
+                                  l_idx.ravel(), l_val.ravel(), P, Y[:, 0])
             if n_l:
                 self._unit_columns(op, x1, loaded, n_l, Y)
-            out = (P, Y)
-            self._base = (st, key, out)
-            return out
-        P = op.predictors @ _motion(st)
-        # S^-1 [af F - M x_m - K (u_c + beta v_c)] with one sparse product: M = (S - c_k K) / c_m,
-        # so it is S^-1 [af F + K (c_k x_m / c_m - u_c - beta v_c)] - x_m / c_m (row 2 of P is
-        # that argument, row 3 x_m / c_m)
-        rhs = self.K @ P[2]
-        if x0.size:
-            self._add_loads(rhs, x0, af * f0)
-        if op.W is None:
-            cols = np.empty((self.n_dofs, 1 + n_l), order="F")
-            cols[:, 0] = rhs
-            for k, xk in enumerate(x1[loaded]):
-                cols[:, k + 1] = self.load_vector([xk], [1.0 - af])
-            Y = op.lu.solve(cols)
-        else:  # the unit loads' responses from the precomputed S^-1 e_j: one solve, not 1 + P
-            Y = np.empty((self.n_dofs, 1 + n_l), order="F")
-            Y[:, 0] = op.lu.solve(rhs, overwrite=True)  # rhs is this step's own
-            self._unit_columns(op, x1, loaded, n_l, Y)
-        Y[:, 0] -= P[3]
+        else:
+            P = op.predictors @ _motion(st)
+            # S^-1 [af F - M x_m - K (u_c + beta v_c)] with one sparse product: M = (S - c_k K)
+            # / c_m, so it is S^-1 [af F + K (c_k x_m / c_m - u_c - beta v_c)] - x_m / c_m (row
+            # 2 of P is that argument, row 3 x_m / c_m)
+            rhs = self.K @ P[2]
+            if x0.size:
+                self._add_loads(rhs, x0, af * f0)
+            if op.W is None:
+                cols = np.empty((self.n_dofs, 1 + n_l), order="F")
+                cols[:, 0] = rhs
+                for k, xk in enumerate(x1[loaded]):
+                    cols[:, k + 1] = self.load_vector([xk], [1.0 - af])
+                Y = op.lu.solve(cols)
+            else:  # the unit loads' responses from the precomputed S^-1 e_j: one solve
+                Y = np.empty((self.n_dofs, 1 + n_l), order="F")
+                Y[:, 0] = op.lu.solve(rhs, overwrite=True)  # rhs is this step's own
+                self._unit_columns(op, x1, loaded, n_l, Y)
+            Y[:, 0] -= P[3]
         out = (P, Y)
         # keyed by the state (identity, or equal motion after a rollback: a master's trial steps
         # of one step from a restored state then cost no new solve)
@@ -740,10 +734,7 @@ class CatenaryDynamics:
         droppers' elongations) as one call (fe_numba.fe_predict): the numbers of the numpy path
         to round-off."""
         L = x1.size
-        off = self._fe_off.get(L)
-        if off is None:
-            off = self._fe_off[L] = np.zeros(L, bool)
-        P, Y0 = self._base_solve(st, op, dt, x0, x1, f0, off)
+        P, Y0 = self._base_solve(st, op, dt, x0, x1, f0, np.zeros(L, bool))  # no load column
         if st.slack.any():
             sidx, Zs, inv_small, BtZs = self._slack_tables(op, st.slack)
         else:
@@ -799,6 +790,11 @@ class CatenaryDynamics:
         if self.use_kernels and not modal_kernels.load(self._KERNELS):
             self.use_kernels = False
         return self.use_kernels
+
+    def _fe_band(self, op: _Operator) -> np.ndarray | None:
+        """K's band for the compiled free solve where it runs (kernels loaded, the unit loads'
+        responses precomputed, K within S's band), else None (the numpy step)."""
+        return (self._band_K(op) if op.W is not None and self._kernels_loaded() else None)
 
     def _band_K(self, op: _Operator) -> np.ndarray | None:
         """K in row band storage of S's half bandwidth (fe_numba.fe_free), made once; None

@@ -107,14 +107,12 @@ def fe_predict(P, y0, WA, jj, c1af, sidx, Zs, Wsm, BtZs, N0, k_d, bidx, bval, id
         for j in range(n):
             Y[j, 1 + p] = WA[j, j0] * w0 + WA[j, j1] * w1 + WA[j, j2] * w2 + WA[j, j3] * w3
     K = 1 + L
+    PT = P.T  # P's rows as the columns _fe_bt reads
     if s:
         C0 = np.empty(s)
         for i in range(s):
             d = sidx[i]
-            t = 0.0
-            for k in range(bidx.shape[1]):
-                t += bval[d, k] * P[4, bidx[d, k]]
-            C0[i] = N0[d] + k_d[d] * t
+            C0[i] = N0[d] + k_d[d] * _fe_bt(bidx, bval, PT, 4, d)
         r = np.empty((s, K))
         for i in range(s):
             t = 0.0
@@ -153,10 +151,7 @@ def fe_predict(P, y0, WA, jj, c1af, sidx, Zs, Wsm, BtZs, N0, k_d, bidx, bval, id
             G[p, q] = bdt2 * at[1 + q]
             H[p, q] = gdt * at[1 + q]
     for d in range(bidx.shape[0]):
-        t = 0.0
-        for k in range(bidx.shape[1]):
-            t += bval[d, k] * P[0, bidx[d, k]]
-        bt_free[d] = t + bdt2 * _fe_bt(bidx, bval, Y, 0, d)
+        bt_free[d] = _fe_bt(bidx, bval, PT, 0, d) + bdt2 * _fe_bt(bidx, bval, Y, 0, d)
         for q in range(L):
             bt_Za[d, q] = bdt2 * _fe_bt(bidx, bval, Y, 1 + q, d)
 

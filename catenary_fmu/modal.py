@@ -46,7 +46,7 @@ import logging
 import math
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import NamedTuple
 
@@ -716,7 +716,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         slack = self._slack_after(pred, f1)
         changed = slack.tobytes() != st.slack.tobytes()
         if not force and changed:
-            self._state = _with_slack(st, slack)
+            self._state = replace(st, slack=slack)
             return False
         X4 = self._stacked4(st)
         X1 = np.empty_like(X4)
@@ -778,7 +778,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
                 elong.exact_rows(), self._no_corr if corr is None else corr, st.slack, force,
                 X4, Xf, at.phi, tab.op.s_inv_1af, Zs, Cm, tab.A4, X1, self._sup_Phi, at.rs, up,
                 slack):
-            self._state = _with_slack(st, slack)
+            self._state = replace(st, slack=slack)
             return False
         self._committed(st, pred.dt, X1, slack, x1, f1, at, up)
         self._t1 = None
@@ -791,7 +791,7 @@ class ModalCatenaryDynamics(CatenaryDynamics):
         slack = self._slack_after(pred, f1)
         if slack.tobytes() == st.slack.tobytes():
             return True
-        self._state = _with_slack(st, slack)
+        self._state = replace(st, slack=slack)
         return False
 
     def _slack_after(self, pred: Prediction, f1: np.ndarray) -> np.ndarray:
@@ -1102,12 +1102,6 @@ class ModalCatenaryDynamics(CatenaryDynamics):
             Q[:, j * m:(j + 1) * m] = K1B * tab.cu[j]
         Q[:, 3 * m:] = sl.W @ BmTs
         sl.Q, sl.Zs = Q, np.ascontiguousarray(tab.op.Z[:, sl.idx])
-
-
-def _with_slack(st: CatenaryState, slack: np.ndarray) -> CatenaryState:
-    """The state st with another slack set (the active set's next guess; nothing moved)."""
-    return CatenaryState(time=st.time, u=st.u, v=st.v, a=st.a, slack=slack, load_x=st.load_x,
-                         load_f=st.load_f)
 
 
 _NEAR_1 = np.ones((1, 1), bool)  # one load: near itself

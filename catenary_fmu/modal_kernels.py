@@ -70,7 +70,7 @@ def load(which: str = "modal") -> bool:
     said once in the progress log: the model then takes the numpy step (the same numbers to
     round-off) instead of failing."""
     if which not in _LOADED:
-        module, names, what, _ = _SETS[which]
+        _, names, what, _ = _SETS[which]
         try:
             kernels = _load_kernels(which)
             kernels.warm()  # every kernel's code loaded (or compiled) now, in the set-up
