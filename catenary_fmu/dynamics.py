@@ -539,10 +539,11 @@ class CatenaryDynamics:
 
     def prepare_step(self, dt: float) -> None:
         """What every step of length dt needs, made now rather than in the first step (the
-        factorisation and the unit-load responses: 0.3 s at EN 50318), so that a run's set-up,
-        not its stepping, carries it (as the FMU's static start does with its first
-        prediction)."""
+        factorisation and the unit-load responses: 0.3 s at EN 50318; the compiled kernels'
+        load, ~0.5-1.3 s, where they are on), so that a run's set-up, not its stepping, carries
+        it (as the FMU's static start does with its first prediction)."""
         self.operator(dt)
+        self._kernels_loaded()
 
     def get_state(self) -> CatenaryState:
         return self._require().copy()
