@@ -314,17 +314,52 @@ def test_an_interrupted_run_keeps_what_it_recorded(tmp_path, fmu_dir, driver, ho
     out = tmp_path / "out"
     with Started("run", scenario, "--driver", driver, "--out", out, "--fmu-dir", fmu_dir) as run:
         run.wait_for_stepping()
+        helpers = descendants(run.pid)  # the plot helper (runs/plot_helper.py), its own session
         if how == "ctrl-c":
             run.ctrl_c()
         else:
             os.kill(run.pid, signal.SIGTERM)  # to the process alone, as `kill PID` does
         code = run.finish()
+    left = wait_until_gone(helpers, WORKER_GRACE_S)
+    kill_all(helpers)
+    assert not left, f"processes of the run still there after it ended: {left}"
     assert_no_traceback(run.stderr)
     expected = (EXIT_INTERRUPTED,) if how == "ctrl-c" else EXIT_TERMINATED
     assert code in expected, (code, run.stderr)
     assert (out / "run.json").exists(), f"nothing kept in {out}:\n{run.stderr}"
     assert run_record(out)["status"] == "interrupted", run_record(out).get("error")
     assert_recorded_until_interrupt(out)
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+    except OSError:
+        return ""
+
+
+def test_a_plot_helper_killed_mid_run_leaves_the_plots_to_the_run(tmp_path):
+    """The helper that draws the plots on the other core (runs/plot_helper.py) killed while the
+    run steps: the run draws them itself and says so in run.json."""
+    scenario = write_scenario(tmp_path, "long", LONG_END_M)
+    out = tmp_path / "out"
+    with Started("run", scenario, "--driver", "direct", "--out", out) as run:
+        run.wait_for_stepping()
+        helpers = [pid for pid in descendants(run.pid) if "plot_helper" in _cmdline(pid)]
+        if not helpers and len(os.sched_getaffinity(0)) < 2:
+            pytest.skip("one usable core: no plot helper is started")
+        assert helpers, f"no plot helper among {descendants(run.pid)}"
+        for pid in helpers:
+            os.kill(pid, signal.SIGKILL)
+        code = run.finish()
+    assert code == 0, run.stderr
+    assert_no_traceback(run.stderr)
+    record = run_record(out)
+    assert record["status"] == "done"
+    assert {"contact_force.png", "heights.png"} <= set(record["files"]), record["files"]
+    assert record["plot_helper"].startswith("failed, plots drawn in the command"), record
+    for name in ("contact_force.png", "heights.png"):
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 # -- 1: an interrupted sweep resumes every point; --retry-failed -------------------------------

@@ -1,9 +1,69 @@
 """PNG plots of a run: contact force against distance (raw and 0-20 Hz), the evaluation section
-shaded; head and wire height; uplift at the supports."""
+shaded; head and wire height; uplift at the supports.
+
+`draw_plots(data, plots, out)` draws a list of plot specifications ({"kind": "contact_force" |
+"heights", "file", "title", and for the contact force "section_m" and "cutoff_hz"}) from a
+`PlotData` (the recorded arrays the plots read: a time series without its info and extra
+columns, small to hand to another process: runs/plot_helper.py)."""
 
 from __future__ import annotations
 
+import io
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
 from .metrics import lowpass_zero_phase
+
+
+@dataclass
+class PlotData:
+    """What the plots read of a run's time series (TimeSeries has the same fields)."""
+
+    time_s: np.ndarray
+    x_m: np.ndarray  # (T, P)
+    contact_force_N: np.ndarray  # (T, P)
+    head_height_m: np.ndarray  # (T, P)
+    wire_height_m: np.ndarray  # (T, P)
+    support_uplift_m: np.ndarray  # (T, S)
+    support_x_m: np.ndarray  # (S,)
+    info: dict = field(default_factory=dict)  # "events" only
+
+
+def plot_data(ts) -> PlotData:
+    return PlotData(ts.time_s, ts.x_m, ts.contact_force_N, ts.head_height_m, ts.wire_height_m,
+                    ts.support_uplift_m, ts.support_x_m,
+                    {"events": list(ts.info.get("events", []))})
+
+
+def draw_plots(data, plots: list[dict], out: Path) -> list[str]:
+    """Draws each plot of `plots` into `out`; the files written, in order."""
+    written = []
+    for p in plots:
+        if p["kind"] == "contact_force":
+            plot_contact_force(data, p["section_m"], p["title"], out / p["file"], p["cutoff_hz"])
+        elif p["kind"] == "heights":
+            plot_heights(data, p["title"], out / p["file"])
+        else:
+            raise ValueError(f"unknown plot kind {p['kind']!r}")
+        written.append(p["file"])
+    return written
+
+
+def warm() -> None:
+    """matplotlib imported and both plots drawn once into memory from a small made-up run (the
+    first drawing of each plot cost 0.2-0.4 s more than the next: fonts, text layout, the
+    filter): what the plot helper does while the run steps."""
+    n, supports = 400, np.array([0.0, 60.0, 120.0])
+    t = np.arange(n) * 1e-3
+    x = (30.0 + 80.0 * t)[:, None]
+    wave = np.sin(40.0 * t)[:, None]
+    data = PlotData(t, x, 120.0 + 30.0 * wave, 5.3 + 0.01 * wave, 5.3 + 0.01 * wave,
+                    1e-3 * np.repeat(wave, supports.size, axis=1), supports,
+                    {"events": [{"time_s": 0.2, "speed_km_h": 250.0}]})
+    plot_contact_force(data, (30.0, 60.0), "warm", io.BytesIO())
+    plot_heights(data, "warm", io.BytesIO())
 
 
 def _pyplot():
@@ -11,6 +71,22 @@ def _pyplot():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     return plt
+
+
+# Fixed margins in inches instead of a layout engine: constrained layout measured every text's
+# extent and cost half of a plot's time (heights.png 0.75 -> 0.4 s), for the same labels every run.
+MARGINS_IN = {"left": 0.85, "right": 0.15, "top": 0.4, "bottom": 0.55}
+GAP_IN = 0.75  # between stacked axes: room for the upper one's x label
+
+
+def _figure(plt, rows: int, width_in: float, height_in: float):
+    fig, axes = plt.subplots(rows, 1, figsize=(width_in, height_in))
+    m = MARGINS_IN
+    axes_h = (height_in - m["top"] - m["bottom"] - (rows - 1) * GAP_IN) / rows
+    fig.subplots_adjust(left=m["left"] / width_in, right=1 - m["right"] / width_in,
+                        bottom=m["bottom"] / height_in, top=1 - m["top"] / height_in,
+                        hspace=GAP_IN / axes_h)
+    return fig, axes
 
 
 def _event_marks(ax, ts) -> None:
@@ -29,7 +105,7 @@ def _event_marks(ax, ts) -> None:
 def plot_contact_force(ts, section_m, title: str, path, cutoff_hz: float = 20.0) -> None:
     plt = _pyplot()
     fs = 1.0 / (ts.time_s[1] - ts.time_s[0])
-    fig, ax = plt.subplots(figsize=(10, 4.2), constrained_layout=True)
+    fig, ax = _figure(plt, 1, 10, 4.2)
     for k in range(ts.x_m.shape[1]):
         raw = ts.contact_force_N[:, k]
         filt = lowpass_zero_phase(raw, fs, cutoff_hz)
@@ -51,7 +127,7 @@ def plot_contact_force(ts, section_m, title: str, path, cutoff_hz: float = 20.0)
 
 def plot_heights(ts, title: str, path) -> None:
     plt = _pyplot()
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(10, 6), constrained_layout=True)
+    fig, (a1, a2) = _figure(plt, 2, 10, 6)
     for k in range(ts.x_m.shape[1]):
         a1.plot(ts.x_m[:, k], ts.wire_height_m[:, k], lw=1.0, label=f"wire at pantograph {k + 1}")
         a1.plot(ts.x_m[:, k], ts.head_height_m[:, k], lw=0.8, ls="--",

@@ -24,6 +24,7 @@ from .drivers import run_scenario
 from .fmus import fmu_dir as default_fmu_dir
 from .fmus import fmu_record, prepare_fmus
 from .outputs import ResultsFolder, Written, versions, write_run
+from .plot_helper import PlotHelper
 
 log = logging.getLogger(__name__)
 
@@ -52,13 +53,15 @@ class Job:
 
     def run(self, driver: str, fmu_folder=None, progress=None,
             stop: Callable[[], bool] | None = None, say: Callable[[str], None] = log.info,
-            started: float | None = None) -> Written:
+            started: float | None = None, plot_helper: bool = True) -> Written:
         """The run and its files. `started`: when the command began on the perf_counter clock
         (`clock.command_started()` for a command line; default now): run.json's
         command_wall_time_s counts from there to its own writing, and `times_s` splits it
         (start: interpreter, imports, scenario; fmus: FMUs checked or built; set_up: FMUs
         loaded, models made, static start; stepping; outputs: time series, statistics,
-        plots)."""
+        plots). `plot_helper`: the plots drawn by a helper process on another core while the
+        tables are written (runs/plot_helper.py; it starts now, to import matplotlib while the
+        run steps); False draws them in this process."""
         s = self.scenario
         record = {"status": "running", "scenario_file": str(self.path.resolve()),
                   "overrides": list(self.overrides), "scenario": self.data, "name": s.name,
@@ -67,6 +70,7 @@ class Job:
                   "platform": platform.platform()}
         t_job = time.perf_counter()
         t_command = t_job if started is None else started
+        helper = PlotHelper.start() if plot_helper else None  # imports matplotlib meanwhile
         try:
             fmus = None
             if driver in ("fmu", "in-process"):
@@ -77,6 +81,8 @@ class Job:
             outcome = run_scenario(s, driver, fmus, progress, stop)
         except BaseException:
             self.folder.discard()
+            if helper is not None:
+                helper.close()
             raise
         record.update(outcome.record)
         t1 = time.perf_counter()
@@ -85,7 +91,7 @@ class Job:
         record["times_s"] = {"start": t_job - t_command, "fmus": t0 - t_job,
                              "set_up": None if stepping is None else t1 - t0 - stepping,
                              "stepping": stepping, "outputs": None}  # outputs: write_run's
-        return write_run(s, outcome, record, self.folder, t_command, t1)
+        return write_run(s, outcome, record, self.folder, t_command, t1, helper)
 
 
 def load_job(path, overrides: Sequence[str] = (), out=None) -> Job:

@@ -36,6 +36,7 @@ from ..analysis.quantities import DEFINITIONS, QUANTITIES, UNITS
 from ..master.timeseries import TimeSeries
 from ..scenario import Scenario
 from .drivers import Outcome
+from .plot_helper import HelperFailed, PlotHelper
 from .systems import InputError
 
 VERSIONED = ("numpy", "scipy", "pandas", "pyarrow", "matplotlib", "fmpy", "pythonfmu")
@@ -66,27 +67,32 @@ def write_timeseries(ts: TimeSeries, out: Path) -> list[str]:
     return ["timeseries.csv", "timeseries.parquet"]
 
 
-def write_plots(ts: TimeSeries, scenario: Scenario, metrics: list[dict] | None,
-                out: Path) -> list[str]:
-    from ..analysis.plots import plot_contact_force, plot_heights
-
+def plot_specs(ts: TimeSeries, scenario: Scenario, metrics: list[dict] | None) -> list[dict]:
+    """The run's plots (analysis.plots.draw_plots' specifications): the contact force where the
+    evaluation section lies in the line, and the heights."""
     speeds = [e["speed_km_h"] for e in ts.info.get("events", [])
               if "speed_km_h" in e and e.get("in_run", True)]
     speed = " -> ".join(f"{v:g}" for v in [scenario.speed_km_h, *speeds])
     title = f"{scenario.name}: {speed} km/h"
-    written = []
+    specs = []
     try:
         section = evaluation_section(ts.support_x_m, scenario.evaluation_spans)
     except ValueError:
         section = None
     if section is not None:
         std = f", std {metrics[0]['std']:.1f} N" if metrics else ""
-        plot_contact_force(ts, section, f"{title}: contact force{std}", out / "contact_force.png",
-                           scenario.cutoff_hz)
-        written.append("contact_force.png")
-    plot_heights(ts, f"{title}: heights", out / "heights.png")
-    written.append("heights.png")
-    return written
+        specs.append({"kind": "contact_force", "file": "contact_force.png",
+                      "title": f"{title}: contact force{std}", "section_m": tuple(section),
+                      "cutoff_hz": scenario.cutoff_hz})
+    specs.append({"kind": "heights", "file": "heights.png", "title": f"{title}: heights"})
+    return specs
+
+
+def write_plots(ts: TimeSeries, scenario: Scenario, metrics: list[dict] | None,
+                out: Path) -> list[str]:
+    from ..analysis.plots import draw_plots, plot_data
+
+    return draw_plots(plot_data(ts), plot_specs(ts, scenario, metrics), out)
 
 
 def versions() -> dict[str, str]:
@@ -200,13 +206,36 @@ class Written:
 
 
 def write_run(scenario: Scenario, outcome: Outcome, record: dict, folder: ResultsFolder,
-              started: float | None = None, run_ended: float | None = None) -> Written:
+              started: float | None = None, run_ended: float | None = None,
+              helper: PlotHelper | None = None) -> Written:
     """Everything the run produced (also after a failure or an interruption), staged and then
     placed; `record` (run.json) gets the run's times, master and files. With `started` (the
     command's start, perf_counter clock) and `run_ended`, command_wall_time_s counts from the
-    start to run.json's writing, and record["times_s"] (Job.run's) gets the outputs' time."""
+    start to run.json's writing, and record["times_s"] (Job.run's) gets the outputs' time.
+    With a `helper` (closed here), the plots are drawn by it while the tables are written, and
+    in this process where it fails."""
+    try:
+        return _write_run(scenario, outcome, record, folder, started, run_ended, helper)
+    finally:
+        if helper is not None:
+            helper.close()
+
+
+def _write_run(scenario, outcome, record, folder, started, run_ended, helper) -> Written:
     ts, out = outcome.ts, folder.staging
     status, error, metrics, written, warnings = outcome.status, outcome.error, None, [], []
+    code = EXIT_CODES[status]
+    if status == "done":  # first: the contact force plot's title has the std
+        try:
+            metrics = evaluate(ts, scenario.evaluation_spans, scenario.cutoff_hz,
+                               scenario.speed_m_s)
+        except ValueError as exc:
+            status, error, code = "failed", f"evaluation: {exc}", 2
+    plotted = ts is not None and ts.time_s.size > 1
+    if plotted and helper is not None:
+        from ..analysis.plots import plot_data
+
+        helper.draw(plot_data(ts), plot_specs(ts, scenario, metrics), out)
     if ts is not None and ts.time_s.size:
         info = dict(ts.info)
         record["master"] = info.pop("master", None)
@@ -215,27 +244,27 @@ def write_run(scenario: Scenario, outcome: Outcome, record: dict, folder: Result
         record["support_x_m"] = ts.support_x_m
         record["driver_info"] = info
         written += write_timeseries(ts, out)
-    code = EXIT_CODES[status]
-    if status == "done":
+    if metrics is not None:
+        write_json(out / "metrics.json", {
+            "scenario": scenario.name, "driver": record["driver"],
+            "quantities": QUANTITIES, "units": UNITS, "definitions": DEFINITIONS,
+            "evaluation": {"spans": list(scenario.evaluation_spans),
+                           "cutoff_hz": scenario.cutoff_hz},
+            "pantographs": [{"pantograph": k + 1, **m} for k, m in enumerate(metrics)]})
+        written.append("metrics.json")
+    if plotted:
         try:
-            metrics = evaluate(ts, scenario.evaluation_spans, scenario.cutoff_hz,
-                               scenario.speed_m_s)
-        except ValueError as exc:
-            status, error, code = "failed", f"evaluation: {exc}", 2
-        else:
-            write_json(out / "metrics.json", {
-                "scenario": scenario.name, "driver": record["driver"],
-                "quantities": QUANTITIES, "units": UNITS, "definitions": DEFINITIONS,
-                "evaluation": {"spans": list(scenario.evaluation_spans),
-                               "cutoff_hz": scenario.cutoff_hz},
-                "pantographs": [{"pantograph": k + 1, **m} for k, m in enumerate(metrics)]})
-            written.append("metrics.json")
-    if ts is not None and ts.time_s.size > 1:
-        try:
-            written += write_plots(ts, scenario, metrics, out)
-        except Exception as exc:  # a plot must not cost the results already written
-            warnings.append(f"plots not written: {exc}")
-            record["plot_error"] = str(exc)
+            if helper is None:
+                raise HelperFailed("no helper")
+            written += helper.result()
+        except HelperFailed as failed:
+            if helper is not None:
+                record["plot_helper"] = f"failed, plots drawn in the command: {failed}"
+            try:
+                written += write_plots(ts, scenario, metrics, out)
+            except Exception as exc:  # a plot must not cost the results already written
+                warnings.append(f"plots not written: {exc}")
+                record["plot_error"] = str(exc)
     record["status"] = status
     if error:
         record["error"] = error
