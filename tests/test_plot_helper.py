@@ -121,3 +121,22 @@ def test_no_helper_where_it_cannot_help(monkeypatch):
     monkeypatch.delenv(plot_helper.ENV)
     monkeypatch.setattr(plot_helper, "_usable_cores", lambda: 1)
     assert PlotHelper.start() is None
+
+
+def test_the_helper_draws_into_a_relative_folder_from_a_folder_with_its_own_orchestrator(
+        tmp_path, monkeypatch):
+    """A user's folder is the command's working folder: a relative results folder there, and a
+    package of theirs named `orchestrator` that the helper must not import instead of ours."""
+    decoy = tmp_path / "orchestrator"
+    decoy.mkdir()
+    (decoy / "__init__.py").write_text('raise ImportError("the user\'s own orchestrator")\n')
+    (tmp_path / "results").mkdir()
+    monkeypatch.chdir(tmp_path)
+    helper = _started()
+    try:
+        helper.draw(_data(), SPECS, tmp_path.joinpath("results").relative_to(tmp_path))
+        assert helper.result() == ["contact_force.png", "heights.png"]
+    finally:
+        helper.close()
+    assert sorted(p.name for p in (tmp_path / "results").iterdir()) == [
+        "contact_force.png", "heights.png"]

@@ -66,10 +66,15 @@ class PlotHelper:
             return None
         env = dict(os.environ)
         env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH")) if p)
+        # In ROOT, not the user's folder, which `-m` would put first on the helper's path (a
+        # folder of theirs named orchestrator would be imported instead); a session or process
+        # group of its own, so that Ctrl-C at the terminal reaches only the command.
+        group = {"creationflags": subprocess.CREATE_NEW_PROCESS_GROUP} if os.name == "nt" else {
+            "start_new_session": True}
         try:
             proc = subprocess.Popen([sys.executable, "-m", __name__], stdin=subprocess.PIPE,
                                     stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env,
-                                    start_new_session=True)
+                                    cwd=ROOT, **group)
         except (OSError, ValueError):
             return None
         return cls(proc)
@@ -78,7 +83,7 @@ class PlotHelper:
         """Hands the plots over; returns at once (a thread writes the request, so that a
         helper still importing matplotlib does not hold the command up)."""
         self._samples = len(data.time_s)
-        payload = pickle.dumps({"data": data, "plots": plots, "out": str(out)},
+        payload = pickle.dumps({"data": data, "plots": plots, "out": str(Path(out).resolve())},
                                protocol=pickle.HIGHEST_PROTOCOL)
         self._sender = threading.Thread(target=self._send, args=(payload,), daemon=True)
         self._sender.start()
