@@ -10,6 +10,12 @@ the span of the sliced ones (1 - ||Phi_s^T M phi_b||).
     OPENBLAS_NUM_THREADS=1 python benchmarks/eigensolver.py [--lines en50318-2002 seed-base]
         [--cutoff-hz 120] [--repeat 1] [--threads 1 2]
 
+--factorisations: the banded solver with its inverse iteration's factorisations as the compiled
+LDL^T (eigen_numba.py, the default where numba is installed) and as LAPACK's pivoted LU alone
+(OCL_COSIM_NUMBA=0), interleaved --repeat times: both times, their ratio, how many shifts took
+the LU on the LDL^T path, and how far apart the modes are (eigenvalues, 1 - |phi_lu^T M
+phi_ldlt| per mode: a mode's sign is arbitrary); the sliced solver is then skipped.
+
 --threads: the banded solver's inverse iteration on each number of threads (OCL_COSIM_THREADS;
 BLAS stays on one), its wall times and their ratio to the first count's, and whether the modes
 are the same bit for bit (they must be); the sliced solver is then skipped.
@@ -49,12 +55,46 @@ def timed(K, M, omega2_max, method: str, repeat: int):
     return best, lam, Phi
 
 
+def factorisations(line: str, K, M, omega2_max: float, repeat: int) -> None:
+    from catenary_fmu import eigen
+    from catenary_fmu.eigen import mode_residuals
+
+    made = []
+    real = eigen._band_factors
+    eigen._band_factors = lambda *a: (made.extend(real(*a)), made[-a[-1]:])[1]
+    best, got = {"ldlt": math.inf, "lu": math.inf}, {}
+    try:
+        for _ in range(repeat):
+            for path, switch in (("lu", "0"), ("ldlt", "1")):
+                os.environ["OCL_COSIM_NUMBA"] = switch
+                made.clear()
+                t, lam, Phi = timed(K, M, omega2_max, "banded", 1)
+                best[path] = min(best[path], t)
+                got[path] = (lam, Phi, sum(getattr(f, "lu", 0) for f in made))
+    finally:
+        eigen._band_factors = real
+        os.environ.pop("OCL_COSIM_NUMBA", None)
+    (l0, P0, _), (l1, P1, on_lu) = got["lu"], got["ldlt"]
+    if not isinstance(made[0], eigen._BandLDLT):
+        print(f"{line}: the LDL^T kernels could not be had (numba?): nothing to compare")
+        return
+    overlap = np.abs(np.einsum("ij,ij->j", P0, M @ P1))
+    print(f"{line}: {K.shape[0]:,} DOFs, {l0.size:,} modes; banded with LU {best['lu']:.2f} s, "
+          f"with LDL^T {best['ldlt']:.2f} s ({best['ldlt'] / best['lu']:.2f}x; {on_lu} of its "
+          f"shifts on the LU); eigenvalues within {np.max(np.abs(l1 / l0 - 1)):.1e}, "
+          f"1 - |phi_lu^T M phi_ldlt| <= {np.max(1 - overlap):.1e}; backward error LU "
+          f"{mode_residuals(K, M, l0, P0).max():.1e}, LDL^T {mode_residuals(K, M, l1, P1).max():.1e}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--lines", nargs="+", default=["en50318-2002", "seed-base"])
     ap.add_argument("--cutoff-hz", type=float, default=120.0)
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--banded-only", action="store_true")
+    ap.add_argument("--factorisations", action="store_true",
+                    help="the banded solver with the compiled LDL^T against LAPACK's LU alone "
+                         "(no sliced solver)")
     ap.add_argument("--threads", type=int, nargs="+",
                     help="the banded solver on these numbers of threads (no sliced solver)")
     args = ap.parse_args()
@@ -67,6 +107,9 @@ def main() -> None:
           f"{os.environ.get('OPENBLAS_NUM_THREADS')}, fastest of {args.repeat}")
     for line in args.lines:
         K, M = pencil(line)
+        if args.factorisations:
+            factorisations(line, K, M, omega2_max, args.repeat)
+            continue
         if args.threads:
             runs = []
             for count in args.threads:

@@ -11,14 +11,19 @@ Three solvers, chosen by `eigenmodes` (`method="auto"`):
      algorithm, dsbgst), reduced to tridiagonal form (dsbtrd) whose eigenvalues dsterf gives,
      O(n^2 kd) in all (EN 50318, 5,122 DOFs: 1.4 s) and no n x n array;
   2. each mode below the cut-off by inverse iteration with its own eigenvalue as the shift (a
-     banded LU of K - lambda M, dgbtrf, and INVERSE_ITERATIONS solves), the modes of a cluster
-     (relative gaps below CLUSTER_GAP) kept M-orthogonal to each other while they iterate and
-     then diagonalised among themselves (Rayleigh-Ritz), each eigenvalue the Rayleigh quotient
-     of its vector. The reduction's eigenvalues are off by about eps ||S^-T K S^-1|| (1e-7 at
-     EN 50318) while neighbours outside a cluster lie at least CLUSTER_GAP lambda away, so each
-     iteration takes their share down by 1e-5 or more. Every mode's backward error is checked
-     (`mode_residuals`, RESIDUAL_TOL; measured <= 2e-15); a cluster with a mode that misses it
-     iterates again, and a mode that cannot be had raises.
+     factorisation of K - lambda M and INVERSE_ITERATIONS solves: where numba is there the
+     compiled LDL^T without pivoting of eigen_numba.py, 3-5x cheaper than LAPACK's pivoted
+     banded LU, dgbtrf, which takes over for a shift where the LDL^T breaks down or its growth
+     passes LDLT_GROWTH_MAX (3 % of the seed line's modes) and for every mode that iterates
+     again; the same modes to round-off: 1 - |phi_lu^T M phi_ldlt| <= 1e-14), the modes of a
+     cluster (relative gaps below CLUSTER_GAP) kept M-orthogonal to each other while they
+     iterate and then diagonalised among themselves (Rayleigh-Ritz), each eigenvalue the
+     Rayleigh quotient of its vector. The reduction's eigenvalues are off by about
+     eps ||S^-T K S^-1|| (1e-7 at EN 50318) while neighbours outside a cluster lie at least
+     CLUSTER_GAP lambda away, so each iteration takes their share down by 1e-5 or more. Every
+     mode's backward error is checked (`mode_residuals`, RESIDUAL_TOL; measured <= 5e-13 with
+     the LDL^T, whose backward error grows with its growth, <= 3e-16 with the LU alone); a
+     cluster with a mode that misses it iterates again, and a mode that cannot be had raises.
   The banded routines are LAPACK's as scipy ships them (scipy.linalg.cython_lapack's function
   pointers, called through ctypes: scipy.linalg.lapack does not wrap dsbgst or dsbtrd); where
   they cannot be reached the sliced solver runs;
@@ -44,6 +49,8 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 from scipy.linalg import lapack
 
+from . import modal_kernels
+
 
 class EigenError(RuntimeError):
     """The eigen-analysis failed; the message says why (modal.py turns it into a
@@ -57,6 +64,11 @@ CLUSTER_GAP = 1e-3  # relative gap below which neighbouring modes iterate as one
 INVERSE_ITERATIONS = 2  # solves per mode (measured: 3 give the same residuals at EN 50318)
 RESIDUAL_TOL = 1e-12  # the backward error a mode must reach (mode_residuals; eps 1.1e-16)
 MAX_EXTRA_ROUNDS = 3  # further rounds of INVERSE_ITERATIONS for a mode that misses it
+# Inverse iteration's factorisations as the compiled LDL^T without pivoting (eigen_numba.py)
+# where numba is there, LAPACK's pivoted LU for a shift whose LDL^T breaks down or grows past
+# this (its growth bounds the backward error's entries at (kd + 1) eps growth |A|); measured on
+# the seed and EN 50318 lines: at most ~1e3 (docs/fast_catenary.md, "The eigen-analysis")
+LDLT_GROWTH_MAX = 1e4
 THREADS_ENV = "OCL_COSIM_THREADS"  # threads of the banded solver's inverse iteration (threads())
 MAX_THREADS = 4
 NOT_HELD = ("the catenary has a mode of zero or negative stiffness: some part of it is not "
@@ -207,6 +219,48 @@ class _BandLU:
         return b
 
 
+class _BandLDLT:
+    """K - lambda M's LDL^T without pivoting (eigen_numba.py, compiled, 3-5x cheaper than
+    dgbtrf) and its solves; LAPACK's pivoted LU (`_BandLU`) for a shift where it breaks down
+    or its growth passes LDLT_GROWTH_MAX, and for every shift once `lu_only` is set (the
+    modes that iterate again). `ldlt`, `lu`: how many factorisations took each way."""
+
+    def __init__(self, KB: np.ndarray, MB: np.ndarray, kd: int):
+        self._lu = _BandLU(KB, MB, kd)
+        self.KL = np.asfortranarray(KB[2 * kd:])  # the lower band: KL[r, j] = K[j + r, j]
+        self.ML = np.asfortranarray(MB[2 * kd:])
+        self.L = np.empty_like(self.KL, order="F")
+        self.d = np.empty(KB.shape[1])
+        self.lu_only = False
+        self._on_lu = False
+        self.ldlt = self.lu = 0
+
+    def factor(self, shift: float) -> int:
+        """0 when factored; LAPACK's info of the LU where that was taken."""
+        if not self.lu_only:
+            info, growth = modal_kernels.ldlt_factor(self.KL, self.ML, shift, self.L, self.d)
+            if info == 0 and growth <= LDLT_GROWTH_MAX:
+                self._on_lu = False
+                self.ldlt += 1
+                return 0
+        self._on_lu = True
+        self.lu += 1
+        return self._lu.factor(shift)
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        if self._on_lu:
+            return self._lu.solve(b)
+        return modal_kernels.ldlt_solve(self.L, self.d, b)
+
+
+def _band_factors(KB: np.ndarray, MB: np.ndarray, kd: int, count: int) -> list:
+    """`count` factor objects for the inverse iteration's threads: the compiled LDL^T where its
+    kernels can be had (numba installed, OCL_COSIM_NUMBA not off), else LAPACK's LU."""
+    if modal_kernels.enabled() and modal_kernels.load("eigen"):
+        return [_BandLDLT(KB, MB, kd) for _ in range(count)]
+    return [_BandLU(KB, MB, kd) for _ in range(count)]
+
+
 def upper_band(A: sp.spmatrix, kd: int | None = None) -> np.ndarray:
     """A's upper triangle in LAPACK's symmetric band storage, (kd + 1, n), Fortran order (kd:
     the upper triangle's half bandwidth when None); dpbtrf's and dsbgst's input."""
@@ -289,7 +343,7 @@ def banded_eigenmodes(K: sp.spmatrix, M: sp.spmatrix, omega2_max: float,
     starts = np.concatenate([[0], np.flatnonzero(gaps > CLUSTER_GAP) + 1, [m]]).tolist()
     clusters = list(zip(starts[:-1], starts[1:]))
     n_threads = min(threads(), len(clusters))
-    factors = [_BandLU(KB, MB, kd) for _ in range(n_threads)]  # one per thread: its buffers
+    factors = _band_factors(KB, MB, kd, n_threads)  # one per thread: its buffers
     free = list(factors)
 
     def iterate(c0: int, c1: int, x0: np.ndarray) -> None:
@@ -362,6 +416,9 @@ def banded_eigenmodes(K: sp.spmatrix, M: sp.spmatrix, omega2_max: float,
         def again(c0, c1):
             start = Phi[:, c0:c1].copy()
             return start if np.isfinite(start).all() else rng.standard_normal(start.shape)
+
+        for f in factors:  # LAPACK's pivoted LU for the modes that iterate again
+            f.lu_only = True
 
         run_all([(c0, c1) for c0, c1 in clusters if bad[c0:c1].any()], again)
     else:

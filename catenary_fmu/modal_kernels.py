@@ -8,7 +8,9 @@ free solve as one kernel (the predictors, K u in band storage, the banded Choles
 fe_free), the rest of its prediction as another (fe_predict, with every load carrying force)
 and its commit (slack test and end motion) as a third (fe_commit); the numpy step gives the same
 numbers to round-off (tests/test_modal_step.py and tests/test_dynamics.py run both against the
-references).
+references). A third set serves the modal catenary's eigen-analysis (eigen.py): the inverse
+iteration's LDL^T factorisation and solve (eigen_numba.py), with LAPACK's pivoted LU where it
+is absent or a shift needs it (the same modes to round-off: tests/test_fast_catenary.py).
 
 When they are used (`enabled()`, read when a model is made): whenever numba is installed,
 unless OCL_COSIM_NUMBA is 0 (off, no, false); the finite-element step's prediction also needs
@@ -55,16 +57,19 @@ def enabled() -> bool:
 KERNELS = ("free_step", "elongations", "position", "predict_one", "slack_step", "slack_test",
            "commit_step", "commit_one", "uplift")
 FE_KERNELS = ("fe_free", "fe_predict", "fe_commit")
+EIGEN_KERNELS = ("ldlt_factor", "ldlt_solve")
 # each set: (its source module, its kernels, what it is for, its first compilation's time)
 _SETS = {"modal": ("modal_numba", KERNELS, "the modal step's", "about 8 s"),
-         "fe": ("fe_numba", FE_KERNELS, "the finite-element step's", "about 4 s")}
+         "fe": ("fe_numba", FE_KERNELS, "the finite-element step's", "about 4 s"),
+         "eigen": ("eigen_numba", EIGEN_KERNELS, "the eigen-analysis's", "about 2 s")}
 
 
 _LOADED: dict = {}  # per set: True once loaded, or why they could not be
 
 
 def load(which: str = "modal") -> bool:
-    """The kernels of a set ("modal": modal_numba.py; "fe": fe_numba.py) loaded, every kernel's
+    """The kernels of a set ("modal": modal_numba.py; "fe": fe_numba.py; "eigen":
+    eigen_numba.py) loaded, every kernel's
     compiled code warmed (`warm`), once per process: True when they can be used. Where numba is
     installed but they cannot be loaded (a broken numba or llvmlite, a compiler error), False,
     said once in the progress log: the model then takes the numpy step (the same numbers to
@@ -87,7 +92,8 @@ def load(which: str = "modal") -> bool:
 
 
 def __getattr__(name: str):
-    """The compiled kernels (modal_numba.py, fe_numba.py), loaded on first use."""
+    """The compiled kernels (modal_numba.py, fe_numba.py, eigen_numba.py), loaded on first
+    use."""
     for which, (_, names, what, _) in _SETS.items():
         if name in names and INSTALLED:
             if not load(which):
@@ -97,7 +103,8 @@ def __getattr__(name: str):
 
 
 def _load_kernels(which: str = "modal"):
-    """A set's module (modal_numba.py, fe_numba.py), imported from a copy in the machine's cache
+    """A set's module (modal_numba.py, fe_numba.py, eigen_numba.py), imported from a copy in the
+    machine's cache
     (`cache.cache_root()`, kernels/ocl_<module>_<sha256 of the source>.py) so that numba's on-disk cache of the
     compiled kernels, kept beside the source it was compiled from, serves every later process:
     an FMU's copy of the package is unpacked into a new folder each time, where numba would

@@ -165,6 +165,83 @@ def test_the_banded_solvers_modes_do_not_depend_on_its_threads(pencil, monkeypat
     assert eigen.threads() == 1
 
 
+def _lower_band(A, kd):
+    import scipy.sparse as sp
+
+    A = sp.coo_matrix(A)
+    lo = A.row >= A.col
+    ab = np.zeros((kd + 1, A.shape[0]), order="F")
+    np.add.at(ab, (A.row[lo] - A.col[lo], A.col[lo]), A.data[lo])
+    return ab
+
+
+@pytest.mark.skipif(not __import__("catenary_fmu.modal_kernels").modal_kernels.INSTALLED,
+                    reason="numba not installed: the LU path only")
+def test_the_compiled_ldlt_solves_the_shifted_pencil_and_reports_breakdown_and_growth(pencil):
+    """eigen_numba.py: L D L^T of K - shift M solves (K - shift M) x = b to the dense solve's
+    accuracy at shifts below, inside and above the spectrum; its inertia (negative pivots) is
+    the number of eigenvalues below the shift (Sylvester); its growth is the documented ratio;
+    an exactly zero pivot is reported by its index."""
+    from catenary_fmu import modal_kernels
+
+    assert modal_kernels.load("eigen")
+    K, M, top, ref = pencil
+    kd = half_bandwidth(K, M)
+    KL, ML = _lower_band(K, kd), _lower_band(M, kd)
+    n = K.shape[0]
+    L, d = np.empty_like(KL, order="F"), np.empty(n)
+    b = np.random.default_rng(7).standard_normal(n)
+    for shift in (0.5 * ref[0], 0.5 * (ref[40] + ref[41]), 2.0 * ref[-1]):
+        info, growth = modal_kernels.ldlt_factor(KL, ML, shift, L, d)
+        assert info == 0
+        A = (K - shift * M).toarray()
+        x = modal_kernels.ldlt_solve(L, d, b.copy())
+        np.testing.assert_allclose(x, np.linalg.solve(A, b), rtol=0,
+                                   atol=1e-9 * np.abs(np.linalg.solve(A, b)).max())
+        assert int((d < 0).sum()) == int((ref < shift).sum()) or shift > ref[-1]
+        Lfull = np.eye(n)
+        for r in range(1, kd + 1):
+            Lfull[np.arange(r, n), np.arange(n - r)] = L[r, :n - r]
+        expected = np.max(np.abs(d) * np.maximum(1.0, (Lfull ** 2).max(axis=0))) / np.abs(A).max()
+        assert growth == pytest.approx(expected, rel=1e-12)
+    shift = K[0, 0] / M[0, 0]  # the first pivot exactly zero
+    assert (K[0, 0] - shift * M[0, 0]) == 0.0
+    assert modal_kernels.ldlt_factor(KL, ML, shift, L, d)[0] == 1
+
+
+@pytest.mark.skipif(not __import__("catenary_fmu.modal_kernels").modal_kernels.INSTALLED,
+                    reason="numba not installed: the LU path only")
+def test_the_inverse_iteration_on_ldlt_gives_the_lu_paths_modes(pencil, monkeypatch):
+    """The inverse iteration's factorisations as the compiled LDL^T (numba) or LAPACK's pivoted
+    LU (OCL_COSIM_NUMBA=0, and numba absent): the same modes to round-off (eigenvalues 1e-10,
+    each shape up to its arbitrary sign), every residual within the solver's tolerance; with
+    the growth limit at zero every shift falls back to the LU, with the same modes."""
+    import catenary_fmu.eigen as eigen
+
+    K, M, top, ref = pencil
+    made = []
+    real = eigen._band_factors
+    monkeypatch.setattr(eigen, "_band_factors", lambda *a: (made.extend(real(*a)), made)[1])
+    lam, Phi = eigenmodes(K, M, top, method="banded")
+    assert made and all(isinstance(f, eigen._BandLDLT) for f in made)
+    assert sum(f.ldlt for f in made) >= lam.size // 2
+    _assert_modes(K, M, lam, Phi, ref)
+    assert eigen.mode_residuals(K, M, lam, Phi).max() <= eigen.RESIDUAL_TOL
+    monkeypatch.setenv("OCL_COSIM_NUMBA", "0")
+    made.clear()
+    lam0, Phi0 = eigenmodes(K, M, top, method="banded")
+    assert made and not any(isinstance(f, eigen._BandLDLT) for f in made)
+    np.testing.assert_allclose(lam, lam0, rtol=1e-10)
+    overlap = np.abs(np.einsum("ij,ij->j", Phi0, M @ Phi))  # 1 for the same mode, any sign
+    np.testing.assert_allclose(overlap, 1.0, rtol=0, atol=1e-10)
+    monkeypatch.delenv("OCL_COSIM_NUMBA")
+    monkeypatch.setattr(eigen, "LDLT_GROWTH_MAX", 0.0)
+    made.clear()
+    lam1, Phi1 = eigenmodes(K, M, top, method="banded")
+    assert sum(f.ldlt for f in made) == 0 and sum(f.lu for f in made) >= lam.size
+    assert np.array_equal(lam1, lam0) and np.array_equal(Phi1, Phi0)
+
+
 def test_the_banded_solver_separates_exactly_repeated_modes(pencil):
     """Two identical lines side by side, uncoupled: every eigenvalue twice (no gap at all
     inside each pair), which inverse iteration alone cannot tell apart; the cluster's

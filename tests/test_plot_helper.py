@@ -25,7 +25,8 @@ def _data() -> PlotData:
     """Two pantographs 40 m apart at 300 km/h over 2 s, four supports, a speed event."""
     t = np.arange(2001) * 1e-3
     x = np.column_stack([100.0 + 83.3 * t, 60.0 + 83.3 * t])
-    f = 120.0 + 30.0 * np.sin(2 * np.pi * np.outer(t, [1.4, 1.6])) + 5.0 * np.sin(300.0 * t)[:, None]
+    f = (120.0 + 30.0 * np.sin(2 * np.pi * np.outer(t, [1.4, 1.6]))
+         + 5.0 * np.sin(300.0 * t)[:, None])
     h = 5.3 + 0.02 * np.sin(2 * np.pi * 1.4 * np.column_stack([t, t + 0.5]))
     supports = np.array([60.0, 120.0, 180.0, 240.0])
     uplift = 0.01 * np.sin(np.outer(t, [1.0, 2.0, 3.0, 4.0]))
@@ -57,7 +58,8 @@ def test_the_helpers_plots_are_the_commands_own_byte_for_byte(tmp_path):
     assert written == ["contact_force.png", "heights.png"]
     assert draw_plots(_data(), SPECS, tmp_path / "here") == written
     for name in written:
-        ours, theirs = (tmp_path / "here" / name).read_bytes(), (tmp_path / "helper" / name).read_bytes()
+        ours = (tmp_path / "here" / name).read_bytes()
+        theirs = (tmp_path / "helper" / name).read_bytes()
         assert ours[:8] == b"\x89PNG\r\n\x1a\n" and ours == theirs, name
 
 
