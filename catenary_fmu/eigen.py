@@ -67,7 +67,8 @@ MAX_EXTRA_ROUNDS = 3  # further rounds of INVERSE_ITERATIONS for a mode that mis
 # Inverse iteration's factorisations as the compiled LDL^T without pivoting (eigen_numba.py)
 # where numba is there, LAPACK's pivoted LU for a shift whose LDL^T breaks down or grows past
 # this (its growth bounds the backward error's entries at (kd + 1) eps growth |A|); measured on
-# the seed and EN 50318 lines: at most ~1e3 (docs/fast_catenary.md, "The eigen-analysis")
+# the seed line: median 248, residuals <= 3e-13 below it, up to 5e-12 above (72 of 2,284
+# shifts; docs/fast_catenary.md, "Modes")
 LDLT_GROWTH_MAX = 1e4
 THREADS_ENV = "OCL_COSIM_THREADS"  # threads of the banded solver's inverse iteration (threads())
 MAX_THREADS = 4

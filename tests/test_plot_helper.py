@@ -13,7 +13,8 @@ import time
 import numpy as np
 import pytest
 
-from orchestrator.analysis.plots import PlotData, draw_plots
+from orchestrator.analysis.plots import draw_plots
+from orchestrator.master.timeseries import TimeSeries
 from orchestrator.runs import plot_helper
 from orchestrator.runs.plot_helper import HelperFailed, PlotHelper
 
@@ -21,7 +22,7 @@ SHORT_WAIT_S = 3.0  # the time-out for the helpers that never answer
 ENDED_WITHIN_S = 5.0
 
 
-def _data() -> PlotData:
+def _data() -> TimeSeries:
     """Two pantographs 40 m apart at 300 km/h over 2 s, four supports, a speed event."""
     t = np.arange(2001) * 1e-3
     x = np.column_stack([100.0 + 83.3 * t, 60.0 + 83.3 * t])
@@ -30,8 +31,8 @@ def _data() -> PlotData:
     h = 5.3 + 0.02 * np.sin(2 * np.pi * 1.4 * np.column_stack([t, t + 0.5]))
     supports = np.array([60.0, 120.0, 180.0, 240.0])
     uplift = 0.01 * np.sin(np.outer(t, [1.0, 2.0, 3.0, 4.0]))
-    return PlotData(t, x, f, h + 0.005, h, uplift, supports,
-                    {"events": [{"time_s": 1.0, "speed_km_h": 250.0, "in_run": True}]})
+    return TimeSeries(t, x, f, h + 0.005, h, uplift, supports,
+                      {"events": [{"time_s": 1.0, "speed_km_h": 250.0, "in_run": True}]})
 
 
 SPECS = [{"kind": "contact_force", "file": "contact_force.png", "title": "test: contact force",

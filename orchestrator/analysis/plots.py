@@ -1,50 +1,30 @@
 """PNG plots of a run: contact force against distance (raw and 0-20 Hz), the evaluation section
 shaded; head and wire height; uplift at the supports.
 
-`draw_plots(data, plots, out)` draws a list of plot specifications ({"kind": "contact_force" |
-"heights", "file", "title", and for the contact force "section_m" and "cutoff_hz"}) from a
-`PlotData` (the recorded arrays the plots read: a time series without its info and extra
-columns, small to hand to another process: runs/plot_helper.py)."""
+`draw_plots(ts, plots, out)` draws a list of plot specifications ({"kind": "contact_force" |
+"heights", "file", "title", and for the contact force "section_m" and "cutoff_hz"}) from a time
+series (master/timeseries.py's fields: time_s, x_m, contact_force_N, head_height_m,
+wire_height_m, support_uplift_m, support_x_m and info["events"])."""
 
 from __future__ import annotations
 
 import io
-from dataclasses import dataclass, field
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
 from .metrics import lowpass_zero_phase
 
 
-@dataclass
-class PlotData:
-    """What the plots read of a run's time series (TimeSeries has the same fields)."""
-
-    time_s: np.ndarray
-    x_m: np.ndarray  # (T, P)
-    contact_force_N: np.ndarray  # (T, P)
-    head_height_m: np.ndarray  # (T, P)
-    wire_height_m: np.ndarray  # (T, P)
-    support_uplift_m: np.ndarray  # (T, S)
-    support_x_m: np.ndarray  # (S,)
-    info: dict = field(default_factory=dict)  # "events" only
-
-
-def plot_data(ts) -> PlotData:
-    return PlotData(ts.time_s, ts.x_m, ts.contact_force_N, ts.head_height_m, ts.wire_height_m,
-                    ts.support_uplift_m, ts.support_x_m,
-                    {"events": list(ts.info.get("events", []))})
-
-
-def draw_plots(data, plots: list[dict], out: Path) -> list[str]:
+def draw_plots(ts, plots: list[dict], out: Path) -> list[str]:
     """Draws each plot of `plots` into `out`; the files written, in order."""
     written = []
     for p in plots:
         if p["kind"] == "contact_force":
-            plot_contact_force(data, p["section_m"], p["title"], out / p["file"], p["cutoff_hz"])
+            plot_contact_force(ts, p["section_m"], p["title"], out / p["file"], p["cutoff_hz"])
         elif p["kind"] == "heights":
-            plot_heights(data, p["title"], out / p["file"])
+            plot_heights(ts, p["title"], out / p["file"])
         else:
             raise ValueError(f"unknown plot kind {p['kind']!r}")
         written.append(p["file"])
@@ -59,11 +39,13 @@ def warm() -> None:
     t = np.arange(n) * 1e-3
     x = (30.0 + 80.0 * t)[:, None]
     wave = np.sin(40.0 * t)[:, None]
-    data = PlotData(t, x, 120.0 + 30.0 * wave, 5.3 + 0.01 * wave, 5.3 + 0.01 * wave,
-                    1e-3 * np.repeat(wave, supports.size, axis=1), supports,
-                    {"events": [{"time_s": 0.2, "speed_km_h": 250.0}]})
-    plot_contact_force(data, (30.0, 60.0), "warm", io.BytesIO())
-    plot_heights(data, "warm", io.BytesIO())
+    ts = SimpleNamespace(time_s=t, x_m=x, contact_force_N=120.0 + 30.0 * wave,
+                         head_height_m=5.3 + 0.01 * wave, wire_height_m=5.3 + 0.01 * wave,
+                         support_uplift_m=1e-3 * np.repeat(wave, supports.size, axis=1),
+                         support_x_m=supports,
+                         info={"events": [{"time_s": 0.2, "speed_km_h": 250.0}]})
+    plot_contact_force(ts, (30.0, 60.0), "warm", io.BytesIO())
+    plot_heights(ts, "warm", io.BytesIO())
 
 
 def _pyplot():

@@ -15,6 +15,7 @@ wire_height_k_m; per support j: support_j_uplift_m; then each `[output] record` 
 
 from __future__ import annotations
 
+import dataclasses
 import datetime
 import json
 import math
@@ -88,11 +89,17 @@ def plot_specs(ts: TimeSeries, scenario: Scenario, metrics: list[dict] | None) -
     return specs
 
 
+def plot_copy(ts: TimeSeries) -> TimeSeries:
+    """What the plots read of `ts` (its info the events only, no extra columns): what the plot
+    helper is handed."""
+    return dataclasses.replace(ts, info={"events": list(ts.info.get("events", []))}, extra={})
+
+
 def write_plots(ts: TimeSeries, scenario: Scenario, metrics: list[dict] | None,
                 out: Path) -> list[str]:
-    from ..analysis.plots import draw_plots, plot_data
+    from ..analysis.plots import draw_plots
 
-    return draw_plots(plot_data(ts), plot_specs(ts, scenario, metrics), out)
+    return draw_plots(ts, plot_specs(ts, scenario, metrics), out)
 
 
 def versions() -> dict[str, str]:
@@ -233,9 +240,7 @@ def _write_run(scenario, outcome, record, folder, started, run_ended, helper) ->
             status, error, code = "failed", f"evaluation: {exc}", 2
     plotted = ts is not None and ts.time_s.size > 1
     if plotted and helper is not None:
-        from ..analysis.plots import plot_data
-
-        helper.draw(plot_data(ts), plot_specs(ts, scenario, metrics), out)
+        helper.draw(plot_copy(ts), plot_specs(ts, scenario, metrics), out)
     if ts is not None and ts.time_s.size:
         info = dict(ts.info)
         record["master"] = info.pop("master", None)
@@ -252,19 +257,19 @@ def _write_run(scenario, outcome, record, folder, started, run_ended, helper) ->
                            "cutoff_hz": scenario.cutoff_hz},
             "pantographs": [{"pantograph": k + 1, **m} for k, m in enumerate(metrics)]})
         written.append("metrics.json")
-    if plotted:
+    drawn = None
+    if plotted and helper is not None:
         try:
-            if helper is None:
-                raise HelperFailed("no helper")
-            written += helper.result()
+            drawn = helper.result()
         except HelperFailed as failed:
-            if helper is not None:
-                record["plot_helper"] = f"failed, plots drawn in the command: {failed}"
-            try:
-                written += write_plots(ts, scenario, metrics, out)
-            except Exception as exc:  # a plot must not cost the results already written
-                warnings.append(f"plots not written: {exc}")
-                record["plot_error"] = str(exc)
+            record["plot_helper"] = f"failed, plots drawn in the command: {failed}"
+    if plotted and drawn is None:
+        try:
+            drawn = write_plots(ts, scenario, metrics, out)
+        except Exception as exc:  # a plot must not cost the results already written
+            warnings.append(f"plots not written: {exc}")
+            record["plot_error"] = str(exc)
+    written += drawn or []
     record["status"] = status
     if error:
         record["error"] = error

@@ -16,8 +16,8 @@ reaches only the command (which stops the run cleanly and still writes its files
 when the command closes its input, whatever happened. It is not started where it cannot help:
 one usable core, or `OCL_COSIM_PLOT_HELPER=0`.
 
-Protocol (stdin / stdout, pickle): request {"data": plots.PlotData, "plots": [...], "out":
-folder} -> reply ("ok", [file names]) or ("error", text).
+Protocol (stdin / stdout, pickle): request {"data": a TimeSeries (outputs.plot_copy), "plots":
+[...], "out": folder} -> reply ("ok", [file names]) or ("error", text).
 """
 
 from __future__ import annotations
